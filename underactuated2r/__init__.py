@@ -1,0 +1,24 @@
+"""underactuated2r: the horizontal planar 2R arm with a passive second joint.
+
+``import underactuated2r`` registers ``Underactuated2R-v0`` with Gymnasium.
+"""
+
+from gymnasium.envs.registration import register, registry
+
+from underactuated2r.model import ArmParameters
+from underactuated2r.tasks import Task, TaskDistribution, paper_cases, random_suite
+
+__version__ = "0.1.0"
+
+ENV_ID = "Underactuated2R-v0"
+#: 1000 steps at the default dt = 0.01 s: episodes last 10 s of simulated time.
+MAX_EPISODE_STEPS = 1000
+
+if ENV_ID not in registry:
+    register(
+        id=ENV_ID,
+        entry_point="underactuated2r.envs.underactuated2r:Underactuated2REnv",
+        max_episode_steps=MAX_EPISODE_STEPS,
+    )
+
+__all__ = ["ENV_ID", "MAX_EPISODE_STEPS", "ArmParameters", "Task", "TaskDistribution", "paper_cases", "random_suite"]

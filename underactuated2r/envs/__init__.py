@@ -1,0 +1,5 @@
+"""Gymnasium environments of the package and their registration."""
+
+from underactuated2r.envs.underactuated2r import Underactuated2REnv
+
+__all__ = ["Underactuated2REnv"]

@@ -1,0 +1,475 @@
+"""The horizontal planar 2R arm with an actuated first joint and a passive second joint.
+
+This module is the single home of the physics. The Gymnasium env, the vector env, the
+expert's planner and the analysis tools all call it. Notation follows the seed paper:
+the state is ``x = [theta1, theta2, dtheta1, dtheta2]`` (rad, rad/s), joint 1 is driven by
+the torque ``tau`` (N m), joint 2 swings freely, and there is no gravity.
+
+Equations of motion (paper Eq. 1)::
+
+    m11 ddq1 + m12 ddq2 + h1 + f1 = tau
+    m21 ddq1 + m22 ddq2 + h2 + f2 = 0
+
+with ``m11 = I1 + I2 + m1 lc1^2 + m2 (l1^2 + lc2^2) + 2 m2 l1 lc2 cos q2``,
+``m12 = m21 = I2 + m2 lc2^2 + m2 l1 lc2 cos q2``, ``m22 = I2 + m2 lc2^2``,
+``h1 = -m2 l1 lc2 sin q2 (2 dq1 dq2 + dq2^2)``, ``h2 = m2 l1 lc2 sin q2 dq1^2`` and the
+joint friction ``f1 = b1 dq1``, ``f2 = b2 dq2 + c2 tanh(dq2 / v_c)`` (zero by default, as
+in the paper). ``I1`` and ``I2`` are the links' inertias about their own centres of mass.
+
+Dividing the passive row by ``m22`` gives the partial-feedback-linearised form
+(paper Eq. 2) that depends on the arm only through ``H = m2 l1 lc2 / (I2 + m2 lc2^2)``::
+
+    ddq2 = -(1 + H cos q2) ddq1 - H sin q2 dq1^2 - f2 / m22
+
+Every public function accepts one state of shape ``(4,)`` or a batch ``(N, 4)``; the
+batched kernels are compiled with numba, and single states run through the same kernels
+as a batch of one.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+FloatArray = NDArray[np.float64]
+
+STATE_DIM = 4
+STATE_NAMES = ("theta1", "theta2", "dtheta1", "dtheta2")
+
+# Index map of the packed coefficient vector handed to the compiled kernels.
+_A, _B, _D, _B1, _B2, _C2, _VC = range(7)
+
+
+@dataclass(frozen=True)
+class ArmParameters:
+    """Physical parameters of the arm, in SI units.
+
+    The defaults are a lab-scale arm of two uniform aluminium-like rods, 0.3 m long and
+    0.5 kg each, giving ``H = 1.5`` (the value used in the paper review's checks).
+
+    Attributes:
+        m1, m2: link masses (kg), > 0.
+        l1, l2: link lengths (m), > 0.
+        lc1, lc2: distance from each link's proximal joint to its centre of mass (m),
+            ``0 <= lc <= l``.
+        I1, I2: link inertias about their centres of mass (kg m^2). They must be > 0 and
+            at most ``m * max(lc, l - lc)^2``, the largest inertia a link whose mass lies
+            between its joints can have.
+        b1, b2: viscous joint damping (N m s/rad), >= 0.
+        coulomb2: Coulomb friction torque of the passive joint (N m), >= 0.
+        coulomb_velocity: speed (rad/s) over which the Coulomb term is smoothed by
+            ``tanh(dq2 / coulomb_velocity)``, > 0. The smoothing keeps the ODE Lipschitz,
+            so RK4 stays accurate.
+    """
+
+    m1: float = 0.5
+    m2: float = 0.5
+    l1: float = 0.3
+    l2: float = 0.3
+    lc1: float = 0.15
+    lc2: float = 0.15
+    I1: float = 0.5 * 0.3**2 / 12.0
+    I2: float = 0.5 * 0.3**2 / 12.0
+    b1: float = 0.0
+    b2: float = 0.0
+    coulomb2: float = 0.0
+    coulomb_velocity: float = 0.01
+
+    def __post_init__(self) -> None:
+        for field in dataclasses.fields(self):
+            value = getattr(self, field.name)
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+                raise ValueError(f"ArmParameters.{field.name} must be a real number, got {value!r}")
+            if not math.isfinite(float(value)):
+                raise ValueError(f"ArmParameters.{field.name} must be finite, got {value!r}")
+            object.__setattr__(self, field.name, float(value))
+        for name in ("m1", "m2", "l1", "l2", "coulomb_velocity"):
+            if getattr(self, name) <= 0.0:
+                raise ValueError(f"ArmParameters.{name} must be > 0, got {getattr(self, name)!r}")
+        for name in ("b1", "b2", "coulomb2"):
+            if getattr(self, name) < 0.0:
+                raise ValueError(f"ArmParameters.{name} must be >= 0, got {getattr(self, name)!r}")
+        for i in (1, 2):
+            lc, length = getattr(self, f"lc{i}"), getattr(self, f"l{i}")
+            if not 0.0 <= lc <= length:
+                raise ValueError(f"ArmParameters.lc{i} must lie in [0, l{i}] = [0, {length}], got {lc}")
+        if self.lc2 == 0.0:
+            raise ValueError("ArmParameters.lc2 must be > 0: with lc2 = 0 the passive link is decoupled (H = 0)")
+        for i in (1, 2):
+            inertia, mass = getattr(self, f"I{i}"), getattr(self, f"m{i}")
+            lc, length = getattr(self, f"lc{i}"), getattr(self, f"l{i}")
+            upper = mass * max(lc, length - lc) ** 2
+            if not 0.0 < inertia <= upper:
+                raise ValueError(
+                    f"ArmParameters.I{i} must lie in (0, m{i} * max(lc{i}, l{i} - lc{i})^2] = (0, {upper:.6g}], "
+                    f"got {inertia}"
+                )
+
+    @classmethod
+    def uniform_rods(
+        cls, m1: float = 0.5, m2: float = 0.5, l1: float = 0.3, l2: float = 0.3, **extra: float
+    ) -> ArmParameters:
+        """Two uniform rods: ``lc = l / 2`` and ``I = m l^2 / 12``."""
+        return cls(m1=m1, m2=m2, l1=l1, l2=l2, lc1=l1 / 2, lc2=l2 / 2, I1=m1 * l1**2 / 12, I2=m2 * l2**2 / 12, **extra)
+
+    @property
+    def H(self) -> float:
+        """``m2 l1 lc2 / (I2 + m2 lc2^2)``: the only parameter the passive joint sees."""
+        return self.m2 * self.l1 * self.lc2 / (self.I2 + self.m2 * self.lc2**2)
+
+    def replace(self, **changes: float) -> ArmParameters:
+        """A validated copy with some fields changed."""
+        return dataclasses.replace(self, **changes)
+
+    def scaled(self, **factors: float) -> ArmParameters:
+        """A copy with fields multiplied by factors, e.g. ``scaled(m2=1.1, l1=0.95)``."""
+        unknown = set(factors) - {f.name for f in dataclasses.fields(self)}
+        if unknown:
+            raise ValueError(f"ArmParameters.scaled: unknown field(s) {sorted(unknown)}")
+        return self.replace(**{name: getattr(self, name) * float(k) for name, k in factors.items()})
+
+    def as_dict(self) -> dict[str, float]:
+        return dataclasses.asdict(self)
+
+    def coefficients(self) -> FloatArray:
+        """The packed vector the compiled kernels read."""
+        a = self.I1 + self.I2 + self.m1 * self.lc1**2 + self.m2 * (self.l1**2 + self.lc2**2)
+        b = self.m2 * self.l1 * self.lc2
+        d = self.I2 + self.m2 * self.lc2**2
+        return np.array([a, b, d, self.b1, self.b2, self.coulomb2, self.coulomb_velocity], dtype=np.float64)
+
+
+# --------------------------------------------------------------------------------------
+# Compiled scalar kernels. Everything else in this module is a thin batched wrapper.
+# --------------------------------------------------------------------------------------
+
+
+@numba.njit(cache=True, fastmath=False, inline="always")
+def _passive_acceleration(p: FloatArray, s2: float, c2: float, dq1: float, dq2: float, ddq1: float) -> float:
+    """Eq. (2b) with passive-joint friction: the only law the passive joint obeys."""
+    friction2 = p[_B2] * dq2 + p[_C2] * math.tanh(dq2 / p[_VC])
+    return -((p[_D] + p[_B] * c2) * ddq1 + p[_B] * s2 * dq1 * dq1 + friction2) / p[_D]
+
+
+@numba.njit(cache=True, inline="always")
+def _active_acceleration(p: FloatArray, s2: float, c2: float, dq1: float, dq2: float, tau: float) -> float:
+    """Row 1 of Eq. (1) with ddq2 eliminated through the passive law."""
+    m11 = p[_A] + 2.0 * p[_B] * c2
+    m12 = p[_D] + p[_B] * c2
+    h1 = -p[_B] * s2 * (2.0 * dq1 * dq2 + dq2 * dq2)
+    # ddq2 = -(m12/m22) ddq1 + rest, with rest the part of the passive law free of ddq1.
+    rest = _passive_acceleration(p, s2, c2, dq1, dq2, 0.0)
+    return (tau - h1 - p[_B1] * dq1 - m12 * rest) / (m11 - m12 * m12 / p[_D])
+
+
+@numba.njit(cache=True, inline="always")
+def _torque_for_acceleration(p: FloatArray, s2: float, c2: float, dq1: float, dq2: float, ddq1: float) -> float:
+    m11 = p[_A] + 2.0 * p[_B] * c2
+    m12 = p[_D] + p[_B] * c2
+    h1 = -p[_B] * s2 * (2.0 * dq1 * dq2 + dq2 * dq2)
+    ddq2 = _passive_acceleration(p, s2, c2, dq1, dq2, ddq1)
+    return m11 * ddq1 + m12 * ddq2 + h1 + p[_B1] * dq1
+
+
+@numba.njit(cache=True)
+def _accelerations_batch(p: FloatArray, x: FloatArray, tau: FloatArray, out: FloatArray) -> None:
+    for i in range(x.shape[0]):
+        s2, c2 = math.sin(x[i, 1]), math.cos(x[i, 1])
+        ddq1 = _active_acceleration(p, s2, c2, x[i, 2], x[i, 3], tau[i])
+        out[i, 0] = ddq1
+        out[i, 1] = _passive_acceleration(p, s2, c2, x[i, 2], x[i, 3], ddq1)
+
+
+@numba.njit(cache=True)
+def _torque_batch(p: FloatArray, x: FloatArray, ddq1: FloatArray, out: FloatArray) -> None:
+    for i in range(x.shape[0]):
+        s2, c2 = math.sin(x[i, 1]), math.cos(x[i, 1])
+        out[i] = _torque_for_acceleration(p, s2, c2, x[i, 2], x[i, 3], ddq1[i])
+
+
+@numba.njit(cache=True)
+def _passive_batch(p: FloatArray, x: FloatArray, ddq1: FloatArray, out: FloatArray) -> None:
+    for i in range(x.shape[0]):
+        out[i] = _passive_acceleration(p, math.sin(x[i, 1]), math.cos(x[i, 1]), x[i, 2], x[i, 3], ddq1[i])
+
+
+@numba.njit(cache=True, inline="always")
+def _rk4_torque_one(p: FloatArray, q1: float, q2: float, dq1: float, dq2: float, tau: float, h: float, substeps: int):
+    for _ in range(substeps):
+        s, c = math.sin(q2), math.cos(q2)
+        k1a = _active_acceleration(p, s, c, dq1, dq2, tau)
+        k1p = _passive_acceleration(p, s, c, dq1, dq2, k1a)
+        q2b, dq1b, dq2b = q2 + 0.5 * h * dq2, dq1 + 0.5 * h * k1a, dq2 + 0.5 * h * k1p
+        s, c = math.sin(q2b), math.cos(q2b)
+        k2a = _active_acceleration(p, s, c, dq1b, dq2b, tau)
+        k2p = _passive_acceleration(p, s, c, dq1b, dq2b, k2a)
+        q2c, dq1c, dq2c = q2 + 0.5 * h * dq2b, dq1 + 0.5 * h * k2a, dq2 + 0.5 * h * k2p
+        s, c = math.sin(q2c), math.cos(q2c)
+        k3a = _active_acceleration(p, s, c, dq1c, dq2c, tau)
+        k3p = _passive_acceleration(p, s, c, dq1c, dq2c, k3a)
+        q2d, dq1d, dq2d = q2 + h * dq2c, dq1 + h * k3a, dq2 + h * k3p
+        s, c = math.sin(q2d), math.cos(q2d)
+        k4a = _active_acceleration(p, s, c, dq1d, dq2d, tau)
+        k4p = _passive_acceleration(p, s, c, dq1d, dq2d, k4a)
+        q1 += h / 6.0 * (dq1 + 2.0 * dq1b + 2.0 * dq1c + dq1d)
+        q2 += h / 6.0 * (dq2 + 2.0 * dq2b + 2.0 * dq2c + dq2d)
+        dq1 += h / 6.0 * (k1a + 2.0 * k2a + 2.0 * k3a + k4a)
+        dq2 += h / 6.0 * (k1p + 2.0 * k2p + 2.0 * k3p + k4p)
+    return q1, q2, dq1, dq2
+
+
+@numba.njit(cache=True)
+def _rk4_torque_batch(p: FloatArray, x: FloatArray, tau: FloatArray, dt: float, substeps: int, out: FloatArray) -> None:
+    h = dt / substeps
+    for i in range(x.shape[0]):
+        q1, q2, dq1, dq2 = _rk4_torque_one(p, x[i, 0], x[i, 1], x[i, 2], x[i, 3], tau[i], h, substeps)
+        out[i, 0], out[i, 1], out[i, 2], out[i, 3] = q1, q2, dq1, dq2
+
+
+@numba.njit(cache=True)
+def _rk4_torque_single(p: FloatArray, x: FloatArray, tau: float, dt: float, substeps: int, out: FloatArray) -> None:
+    q1, q2, dq1, dq2 = _rk4_torque_one(p, x[0], x[1], x[2], x[3], tau, dt / substeps, substeps)
+    out[0], out[1], out[2], out[3] = q1, q2, dq1, dq2
+
+
+@numba.njit(cache=True, inline="always")
+def _polyval(coeffs: FloatArray, row: int, tau: float) -> float:
+    acc = 0.0
+    for j in range(coeffs.shape[1] - 1, -1, -1):
+        acc = acc * tau + coeffs[row, j]
+    return acc
+
+
+@numba.njit(cache=True)
+def _rk4_acceleration_batch(
+    p: FloatArray, x: FloatArray, coeffs: FloatArray, period: float, n_steps: int, record_every: int, out: FloatArray
+) -> None:
+    """Integrate the PFL model under ``ddq1 = sum_j coeffs[i, j] (t / period)^j``.
+
+    ``out`` has shape ``(N, n_steps // record_every + 1, 4)``; sample ``k`` is the state
+    at ``t = k * record_every * period / n_steps``.
+    """
+    h = period / n_steps
+    for i in range(x.shape[0]):
+        q1, q2, dq1, dq2 = x[i, 0], x[i, 1], x[i, 2], x[i, 3]
+        out[i, 0, 0], out[i, 0, 1], out[i, 0, 2], out[i, 0, 3] = q1, q2, dq1, dq2
+        for k in range(n_steps):
+            t0 = k / n_steps
+            ua = _polyval(coeffs, i, t0)
+            ub = _polyval(coeffs, i, t0 + 0.5 / n_steps)
+            uc = _polyval(coeffs, i, t0 + 1.0 / n_steps)
+            s, c = math.sin(q2), math.cos(q2)
+            k1p = _passive_acceleration(p, s, c, dq1, dq2, ua)
+            q2b, dq1b, dq2b = q2 + 0.5 * h * dq2, dq1 + 0.5 * h * ua, dq2 + 0.5 * h * k1p
+            s, c = math.sin(q2b), math.cos(q2b)
+            k2p = _passive_acceleration(p, s, c, dq1b, dq2b, ub)
+            q2c, dq1c, dq2c = q2 + 0.5 * h * dq2b, dq1 + 0.5 * h * ub, dq2 + 0.5 * h * k2p
+            s, c = math.sin(q2c), math.cos(q2c)
+            k3p = _passive_acceleration(p, s, c, dq1c, dq2c, ub)
+            q2d, dq1d, dq2d = q2 + h * dq2c, dq1 + h * ub, dq2 + h * k3p
+            s, c = math.sin(q2d), math.cos(q2d)
+            k4p = _passive_acceleration(p, s, c, dq1d, dq2d, uc)
+            q1 += h / 6.0 * (dq1 + 2.0 * dq1b + 2.0 * dq1c + dq1d)
+            q2 += h / 6.0 * (dq2 + 2.0 * dq2b + 2.0 * dq2c + dq2d)
+            dq1 += h / 6.0 * (ua + 4.0 * ub + uc)
+            dq2 += h / 6.0 * (k1p + 2.0 * k2p + 2.0 * k3p + k4p)
+            if (k + 1) % record_every == 0:
+                r = (k + 1) // record_every
+                out[i, r, 0], out[i, r, 1], out[i, r, 2], out[i, r, 3] = q1, q2, dq1, dq2
+
+
+# --------------------------------------------------------------------------------------
+# Public batched API
+# --------------------------------------------------------------------------------------
+
+
+def _as_states(x: ArrayLike, name: str = "state") -> tuple[FloatArray, bool]:
+    arr = np.asarray(x, dtype=np.float64)
+    if arr.ndim == 0 or arr.shape[-1] != STATE_DIM or arr.ndim > 2:
+        raise ValueError(f"{name} must have shape (4,) or (N, 4), got {arr.shape}")
+    single = arr.ndim == 1
+    return np.ascontiguousarray(arr.reshape(-1, STATE_DIM)), single
+
+
+def _as_inputs(u: ArrayLike, n: int, name: str) -> FloatArray:
+    arr = np.asarray(u, dtype=np.float64)
+    if arr.ndim > 1 or (arr.ndim == 1 and arr.shape[0] not in (1, n)):
+        raise ValueError(f"{name} must be a scalar or have shape ({n},), got {arr.shape}")
+    return np.ascontiguousarray(np.broadcast_to(arr.reshape(-1), (n,)))
+
+
+def mass_matrix(params: ArmParameters, theta2: ArrayLike) -> FloatArray:
+    """M(theta2) of Eq. (1), shape ``(..., 2, 2)``."""
+    c2 = np.cos(np.asarray(theta2, dtype=np.float64))
+    a, b, d = params.coefficients()[[_A, _B, _D]]
+    m11 = a + 2.0 * b * c2
+    m12 = d + b * c2
+    return np.stack([np.stack([m11, m12], -1), np.stack([m12, np.full_like(c2, d)], -1)], -2)
+
+
+def bias_forces(params: ArmParameters, state: ArrayLike) -> FloatArray:
+    """Coriolis/centrifugal vector h of Eq. (1) plus joint friction, shape ``(..., 2)``."""
+    x = np.asarray(state, dtype=np.float64)
+    p = params.coefficients()
+    s2, dq1, dq2 = np.sin(x[..., 1]), x[..., 2], x[..., 3]
+    h1 = -p[_B] * s2 * (2.0 * dq1 * dq2 + dq2**2) + p[_B1] * dq1
+    h2 = p[_B] * s2 * dq1**2 + p[_B2] * dq2 + p[_C2] * np.tanh(dq2 / p[_VC])
+    return np.stack([h1, h2], -1)
+
+
+def accelerations(params: ArmParameters, state: ArrayLike, torque: ArrayLike) -> FloatArray:
+    """Forward dynamics: joint accelerations ``[ddq1, ddq2]`` under torque ``tau`` on joint 1."""
+    x, single = _as_states(state)
+    tau = _as_inputs(torque, x.shape[0], "torque")
+    out = np.empty((x.shape[0], 2))
+    _accelerations_batch(params.coefficients(), x, tau, out)
+    return out[0] if single else out
+
+
+def torque_for_acceleration(params: ArmParameters, state: ArrayLike, ddq1: ArrayLike) -> FloatArray | float:
+    """Inverse of the PFL (Eq. 2): the torque that gives joint 1 the acceleration ``ddq1``."""
+    x, single = _as_states(state)
+    u = _as_inputs(ddq1, x.shape[0], "ddq1")
+    out = np.empty(x.shape[0])
+    _torque_batch(params.coefficients(), x, u, out)
+    return float(out[0]) if single else out
+
+
+def passive_acceleration(params: ArmParameters, state: ArrayLike, ddq1: ArrayLike) -> FloatArray | float:
+    """Eq. (2b): the passive joint's acceleration when joint 1 accelerates at ``ddq1``."""
+    x, single = _as_states(state)
+    u = _as_inputs(ddq1, x.shape[0], "ddq1")
+    out = np.empty(x.shape[0])
+    _passive_batch(params.coefficients(), x, u, out)
+    return float(out[0]) if single else out
+
+
+def state_derivative(params: ArmParameters, state: ArrayLike, torque: ArrayLike) -> FloatArray:
+    """``dx/dt`` under torque, shape like ``state``; the right-hand side for any ODE solver."""
+    x, single = _as_states(state)
+    acc = accelerations(params, x, torque)
+    out = np.concatenate([x[:, 2:], acc.reshape(-1, 2)], axis=1)
+    return out[0] if single else out
+
+
+def affine_fields(params: ArmParameters, state: ArrayLike) -> tuple[FloatArray, FloatArray]:
+    """The drift ``f`` and input field ``g`` of Eq. (3): ``dx/dt = f(x) + g(x) u`` with ``u = ddq1``."""
+    x, single = _as_states(state)
+    drift = np.concatenate([x[:, 2:], np.zeros((x.shape[0], 2))], axis=1)
+    drift[:, 3] = np.asarray(passive_acceleration(params, x, np.zeros(x.shape[0])))
+    H = params.H
+    gfield = np.zeros_like(x)
+    gfield[:, 2] = 1.0
+    gfield[:, 3] = -(1.0 + H * np.cos(x[:, 1]))
+    return (drift[0], gfield[0]) if single else (drift, gfield)
+
+
+def step(params: ArmParameters, state: ArrayLike, torque: ArrayLike, dt: float, substeps: int = 4) -> FloatArray:
+    """Advance by one control step ``dt`` with the torque held (zero-order hold), RK4 with ``substeps``."""
+    validate_integration(dt, substeps)
+    x, single = _as_states(state)
+    tau = _as_inputs(torque, x.shape[0], "torque")
+    out = np.empty_like(x)
+    _rk4_torque_batch(params.coefficients(), x, tau, float(dt), int(substeps), out)
+    return out[0] if single else out
+
+
+def step_into(
+    coefficients: FloatArray, state: FloatArray, torque: float, dt: float, substeps: int, out: FloatArray
+) -> None:
+    """Unchecked hot path of :func:`step` for one state: writes the next state into ``out``.
+
+    ``coefficients`` is ``ArmParameters.coefficients()``; ``state`` and ``out`` are
+    contiguous float64 arrays of shape (4,). The env calls this after validating once.
+    """
+    _rk4_torque_single(coefficients, state, torque, dt, substeps, out)
+
+
+def simulate(params: ArmParameters, state: ArrayLike, torques: ArrayLike, dt: float, substeps: int = 4) -> FloatArray:
+    """Roll out a torque sequence of shape ``(T,)`` or ``(T, N)``; returns states ``(T + 1, [N,] 4)``."""
+    validate_integration(dt, substeps)
+    x, single = _as_states(state)
+    taus = np.asarray(torques, dtype=np.float64).reshape(len(torques), -1)
+    traj = np.empty((taus.shape[0] + 1, x.shape[0], STATE_DIM))
+    traj[0] = x
+    p = params.coefficients()
+    for k in range(taus.shape[0]):
+        _rk4_torque_batch(
+            p,
+            traj[k],
+            np.ascontiguousarray(np.broadcast_to(taus[k], (x.shape[0],))),
+            float(dt),
+            int(substeps),
+            traj[k + 1],
+        )
+    return traj[:, 0] if single else traj
+
+
+def integrate_acceleration_polynomial(
+    params: ArmParameters,
+    state: ArrayLike,
+    coefficients: ArrayLike,
+    period: float,
+    n_steps: int,
+    record_every: int | None = None,
+) -> FloatArray:
+    """Integrate the PFL model (Eq. 2) under the joint-1 acceleration ``u(s) = sum_j c_j s^j``, ``s = t / period``.
+
+    ``coefficients`` has shape ``(K,)`` or ``(N, K)`` (ascending powers). Returns the
+    final state ``(…, 4)`` or, with ``record_every``, the samples ``(…, n_steps // record_every + 1, 4)``.
+    The planner of the reference expert uses this with batched coefficient sets.
+    """
+    if not (math.isfinite(period) and period > 0):
+        raise ValueError(f"period must be finite and > 0, got {period}")
+    if n_steps < 1:
+        raise ValueError(f"n_steps must be >= 1, got {n_steps}")
+    every = n_steps if record_every is None else int(record_every)
+    if every < 1 or n_steps % every:
+        raise ValueError(f"record_every must divide n_steps={n_steps}, got {record_every}")
+    x, single_state = _as_states(state)
+    coeffs = np.asarray(coefficients, dtype=np.float64)
+    single = single_state and coeffs.ndim == 1
+    coeffs = np.ascontiguousarray(np.atleast_2d(coeffs))
+    n = max(x.shape[0], coeffs.shape[0])
+    x = np.ascontiguousarray(np.broadcast_to(x, (n, STATE_DIM)))
+    coeffs = np.ascontiguousarray(np.broadcast_to(coeffs, (n, coeffs.shape[1])))
+    out = np.empty((n, n_steps // every + 1, STATE_DIM))
+    _rk4_acceleration_batch(params.coefficients(), x, coeffs, float(period), int(n_steps), every, out)
+    result = out[:, -1] if record_every is None else out
+    return result[0] if single else result
+
+
+def kinetic_energy(params: ArmParameters, state: ArrayLike) -> FloatArray:
+    """``0.5 dq^T M(q2) dq`` (J)."""
+    x = np.asarray(state, dtype=np.float64)
+    dq = x[..., 2:]
+    m = mass_matrix(params, x[..., 1])
+    return 0.5 * np.einsum("...i,...ij,...j->...", dq, m, dq)
+
+
+def angular_momentum(params: ArmParameters, state: ArrayLike) -> FloatArray:
+    """Total angular momentum about the base joint (kg m^2/s): ``m11 dq1 + m12 dq2``."""
+    x = np.asarray(state, dtype=np.float64)
+    m = mass_matrix(params, x[..., 1])
+    return m[..., 0, 0] * x[..., 2] + m[..., 0, 1] * x[..., 3]
+
+
+def passive_momentum(params: ArmParameters, state: ArrayLike) -> FloatArray:
+    """``p = dphi + H cos(q2) dq1`` with ``phi = q1 + q2`` (notes §4): the passive link's normalised momentum."""
+    x = np.asarray(state, dtype=np.float64)
+    return x[..., 2] + x[..., 3] + params.H * np.cos(x[..., 1]) * x[..., 2]
+
+
+def validate_integration(dt: float, substeps: int) -> None:
+    if not (isinstance(dt, (int, float, np.floating)) and math.isfinite(dt) and 0 < dt <= 1.0):
+        raise ValueError(f"dt must be a finite number in (0, 1] s, got {dt!r}")
+    if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or not 1 <= substeps <= 1000:
+        raise ValueError(f"substeps must be an integer in [1, 1000], got {substeps!r}")
+
+
+DEFAULT_PARAMETERS = ArmParameters()
