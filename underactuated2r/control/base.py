@@ -1,0 +1,104 @@
+"""The one controller interface: Stable-Baselines3's ``predict`` / ``reset``.
+
+Every controller of the package (the reference expert, the paper's scheme, baselines)
+derives from :class:`Controller`, so any rollout loop or evaluation harness can treat it
+exactly like an SB3 model. A controller reads the env's observation, decodes the raw
+state and target from it (see :func:`decode_observation`), and returns a normalised
+torque action in ``[-1, 1]``.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+OBSERVATION_DIM = 12
+
+
+def decode_observation(observation: ArrayLike, speed_scale: float = 10.0) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Recover ``state = [theta1, theta2, dtheta1, dtheta2]`` and ``target = [theta1d, theta2d]``.
+
+    Angles come back in ``(-pi, pi]``; the layout is the env's (``OBSERVATION_NAMES``).
+    """
+    obs = np.asarray(observation, dtype=np.float64)
+    if obs.shape != (OBSERVATION_DIM,):
+        raise ValueError(f"observation must have shape ({OBSERVATION_DIM},), got {obs.shape}")
+    state = np.array(
+        [
+            math.atan2(obs[1], obs[0]),
+            math.atan2(obs[3], obs[2]),
+            obs[4] * speed_scale,
+            obs[5] * speed_scale,
+        ]
+    )
+    target = np.array([math.atan2(obs[7], obs[6]), math.atan2(obs[9], obs[8])])
+    return state, target
+
+
+class Controller(ABC):
+    """Base class: SB3-style ``predict(obs, state, episode_start, deterministic) -> (action, state)``.
+
+    Subclasses implement :meth:`compute_torque` on the decoded state and may override
+    :meth:`reset`. The controller counts control steps itself, so it must see every step
+    of an episode in order, starting after ``reset()`` or with ``episode_start=True``.
+
+    Args:
+        dt: the env's control step (s).
+        torque_limit: the env's torque limit (N m); actions are ``torque / torque_limit``.
+        speed_scale: the env's observation speed scale (rad/s).
+    """
+
+    def __init__(self, dt: float, torque_limit: float, speed_scale: float = 10.0) -> None:
+        for name, value in (("dt", dt), ("torque_limit", torque_limit), ("speed_scale", speed_scale)):
+            if not (isinstance(value, (int, float, np.floating)) and math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+        self.dt = float(dt)
+        self.torque_limit = float(torque_limit)
+        self.speed_scale = float(speed_scale)
+        self.step_count = 0
+        self.diagnostics: dict[str, Any] = {}
+
+    def reset(self) -> None:
+        """Forget the episode: the next call to ``predict`` starts a new one."""
+        self.step_count = 0
+        self.diagnostics = {}
+
+    @abstractmethod
+    def compute_torque(self, state: NDArray[np.float64], target: NDArray[np.float64]) -> float:
+        """The torque (N m) to apply over the next control step."""
+
+    def predict(
+        self,
+        observation: ArrayLike,
+        state: Any = None,
+        episode_start: ArrayLike | None = None,
+        deterministic: bool = True,
+    ) -> tuple[NDArray[np.float32], Any]:
+        obs = np.asarray(observation, dtype=np.float64)
+        batched = obs.ndim == 2
+        if batched:
+            if obs.shape[0] != 1:
+                raise ValueError(
+                    f"{type(self).__name__} is stateful and drives one env; got a batch of {obs.shape[0]} observations"
+                )
+            obs = obs[0]
+        if obs.shape != (OBSERVATION_DIM,):
+            raise ValueError(f"observation must have shape ({OBSERVATION_DIM},) or (1, {OBSERVATION_DIM}), got {obs.shape}")
+        if episode_start is not None and bool(np.any(episode_start)):
+            self.reset()
+        if not np.all(np.isfinite(obs)):
+            self.diagnostics["last_fault"] = "non-finite observation: holding still"
+            torque = 0.0
+        else:
+            x, target = decode_observation(obs, self.speed_scale)
+            torque = float(self.compute_torque(x, target))
+            if not math.isfinite(torque):
+                self.diagnostics["last_fault"] = "non-finite torque computed: holding still"
+                torque = 0.0
+        self.step_count += 1
+        action = np.array([np.clip(torque / self.torque_limit, -1.0, 1.0)], dtype=np.float32)
+        return (action[None] if batched else action), state
