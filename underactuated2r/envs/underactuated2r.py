@@ -184,6 +184,7 @@ class Underactuated2REnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._next_state = np.zeros(4)
         self._target = np.zeros(2)
         self._time = 0.0
+        self._steps = 0
         self._last_torque = 0.0
         self._renderer: Any = None
 
@@ -196,6 +197,7 @@ class Underactuated2REnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._state[:] = initial
         self._target[:] = target
         self._time = 0.0
+        self._steps = 0
         self._last_torque = 0.0
         obs, info = self._observe(False)
         if self.render_mode == "human":
@@ -212,7 +214,8 @@ class Underactuated2REnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         if not (math.isfinite(self._next_state[2]) and math.isfinite(self._next_state[3])):
             raise RuntimeError(f"integration diverged from state {self._state.tolist()} under torque {torque}")
         self._state, self._next_state = self._next_state, self._state
-        self._time += self.dt
+        self._steps += 1
+        self._time = self._steps * self.dt
         self._last_torque = torque
         obs, info = self._observe(clipped)
         e1, e2 = info["error"]
