@@ -21,4 +21,23 @@ if ENV_ID not in registry:
         max_episode_steps=MAX_EPISODE_STEPS,
     )
 
-__all__ = ["ENV_ID", "MAX_EPISODE_STEPS", "ArmParameters", "Task", "TaskDistribution", "paper_cases", "random_suite"]
+
+def __getattr__(name: str):  # noqa: ANN202
+    # Lazy, so that ``import underactuated2r`` (which registers the env) stays light.
+    if name == "SteeringExpert":
+        from underactuated2r.control.expert import SteeringExpert
+
+        return SteeringExpert
+    raise AttributeError(f"module 'underactuated2r' has no attribute {name!r}")
+
+
+__all__ = [
+    "SteeringExpert",
+    "ENV_ID",
+    "MAX_EPISODE_STEPS",
+    "ArmParameters",
+    "Task",
+    "TaskDistribution",
+    "paper_cases",
+    "random_suite",
+]

@@ -19,7 +19,9 @@ from numpy.typing import ArrayLike, NDArray
 OBSERVATION_DIM = 12
 
 
-def decode_observation(observation: ArrayLike, speed_scale: float = 10.0) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+def decode_observation(
+    observation: ArrayLike, speed_scale: float = 10.0
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Recover ``state = [theta1, theta2, dtheta1, dtheta2]`` and ``target = [theta1d, theta2d]``.
 
     Angles come back in ``(-pi, pi]``; the layout is the env's (``OBSERVATION_NAMES``).
@@ -87,7 +89,9 @@ class Controller(ABC):
                 )
             obs = obs[0]
         if obs.shape != (OBSERVATION_DIM,):
-            raise ValueError(f"observation must have shape ({OBSERVATION_DIM},) or (1, {OBSERVATION_DIM}), got {obs.shape}")
+            raise ValueError(
+                f"observation must have shape ({OBSERVATION_DIM},) or (1, {OBSERVATION_DIM}), got {obs.shape}"
+            )
         if episode_start is not None and bool(np.any(episode_start)):
             self.reset()
         if not np.all(np.isfinite(obs)):
