@@ -22,7 +22,7 @@ if ENV_ID not in registry:
     )
 
 
-def __getattr__(name: str):  # noqa: ANN202
+def __getattr__(name: str) -> type:
     # Lazy, so that ``import underactuated2r`` (which registers the env) stays light.
     if name == "SteeringExpert":
         from underactuated2r.control.expert import SteeringExpert
@@ -32,10 +32,10 @@ def __getattr__(name: str):  # noqa: ANN202
 
 
 __all__ = [
-    "SteeringExpert",
     "ENV_ID",
     "MAX_EPISODE_STEPS",
     "ArmParameters",
+    "SteeringExpert",
     "Task",
     "TaskDistribution",
     "paper_cases",
