@@ -369,7 +369,7 @@ def affine_fields(params: ArmParameters, state: ArrayLike) -> tuple[FloatArray, 
     return (drift[0], gfield[0]) if single else (drift, gfield)
 
 
-def step(params: ArmParameters, state: ArrayLike, torque: ArrayLike, dt: float, substeps: int = 4) -> FloatArray:
+def step(params: ArmParameters, state: ArrayLike, torque: ArrayLike, dt: float, substeps: int = 8) -> FloatArray:
     """Advance by one control step ``dt`` with the torque held (zero-order hold), RK4 with ``substeps``."""
     validate_integration(dt, substeps)
     x, single = _as_states(state)
@@ -390,7 +390,7 @@ def step_into(
     _rk4_torque_single(coefficients, state, torque, dt, substeps, out)
 
 
-def simulate(params: ArmParameters, state: ArrayLike, torques: ArrayLike, dt: float, substeps: int = 4) -> FloatArray:
+def simulate(params: ArmParameters, state: ArrayLike, torques: ArrayLike, dt: float, substeps: int = 8) -> FloatArray:
     """Roll out a torque sequence of shape ``(T,)`` or ``(T, N)``; returns states ``(T + 1, [N,] 4)``."""
     validate_integration(dt, substeps)
     x, single = _as_states(state)

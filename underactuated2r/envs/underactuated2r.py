@@ -102,7 +102,7 @@ class Underactuated2REnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
     * every field of :class:`~underactuated2r.model.ArmParameters` (``m1, m2, l1, l2,
       lc1, lc2, I1, I2, b1, b2, coulomb2, coulomb_velocity``), or a whole ``params``;
-    * ``dt`` (0.01 s) control step; ``substeps`` (4) RK4 substeps per step;
+    * ``dt`` (0.01 s) control step; ``substeps`` (8) RK4 substeps per step;
     * ``torque_limit`` (5.0 N m);
     * ``position_weight, velocity_weight, torque_weight, success_bonus``: reward;
     * ``max_error`` (1.0 rad), ``max_error_joint2`` (None: same as ``max_error``),
@@ -125,7 +125,7 @@ class Underactuated2REnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         *,
         params: ArmParameters | None = None,
         dt: float = 0.01,
-        substeps: int = 4,
+        substeps: int = 8,
         torque_limit: float = 5.0,
         position_weight: float = 1.0,
         velocity_weight: float = 0.01,
