@@ -473,3 +473,121 @@ def validate_integration(dt: float, substeps: int) -> None:
 
 
 DEFAULT_PARAMETERS = ArmParameters()
+
+
+# --------------------------------------------------------------------------------------
+# Appended for the reference expert's planner (issue 3): shooting through the env's own
+# discrete flow (zero-order-hold torque, RK4 substeps), so a plan is exactly executable.
+# --------------------------------------------------------------------------------------
+
+
+@numba.njit(cache=True)
+def _zoh_polynomial_batch(
+    p: FloatArray,
+    x: FloatArray,
+    coeffs: FloatArray,
+    period: float,
+    dt: float,
+    n_control: int,
+    substeps: int,
+    states: FloatArray,
+    torques: FloatArray,
+) -> None:
+    """Computed-torque ZOH rollout: step ``k`` holds ``tau_k = torque_for_acceleration(x_k, u((k + 1/2) dt / period))``.
+
+    ``states`` has shape ``(N, n_control + 1, 4)`` and ``torques`` ``(N, n_control)``.
+    """
+    h = dt / substeps
+    for i in range(x.shape[0]):
+        q1, q2, dq1, dq2 = x[i, 0], x[i, 1], x[i, 2], x[i, 3]
+        states[i, 0, 0], states[i, 0, 1], states[i, 0, 2], states[i, 0, 3] = q1, q2, dq1, dq2
+        for k in range(n_control):
+            u = _polyval(coeffs, i, (k + 0.5) * dt / period)
+            tau = _torque_for_acceleration(p, math.sin(q2), math.cos(q2), dq1, dq2, u)
+            torques[i, k] = tau
+            q1, q2, dq1, dq2 = _rk4_torque_one(p, q1, q2, dq1, dq2, tau, h, substeps)
+            states[i, k + 1, 0], states[i, k + 1, 1], states[i, k + 1, 2], states[i, k + 1, 3] = q1, q2, dq1, dq2
+
+
+def rollout_acceleration_polynomial_zoh(
+    params: ArmParameters,
+    state: ArrayLike,
+    coefficients: ArrayLike,
+    period: float,
+    dt: float,
+    substeps: int = 4,
+) -> tuple[FloatArray, FloatArray]:
+    """Execute the joint-1 acceleration plan ``u(s) = sum_j c_j s^j``, ``s = t / period``, as the env would.
+
+    At each control step ``k`` (``n = round(period / dt)`` of them) the computed torque
+    ``torque_for_acceleration(x_k, u((k + 1/2) / n))`` is held for ``dt`` and the full
+    model is integrated by RK4 with ``substeps``, exactly like :func:`step`. Batched over
+    states ``(N, 4)`` and/or coefficient sets ``(N, K)`` (ascending powers); returns the
+    states ``(..., n + 1, 4)`` and torques ``(..., n)``. The period must be a whole number
+    of control steps.
+    """
+    validate_integration(dt, substeps)
+    if not (math.isfinite(period) and period > 0):
+        raise ValueError(f"period must be finite and > 0, got {period}")
+    n_control = round(period / dt)
+    if n_control < 1 or abs(n_control * dt - period) > 1e-9 * max(1.0, period):
+        raise ValueError(f"period must be a positive whole number of control steps dt={dt}, got {period}")
+    x, single_state = _as_states(state)
+    coeffs = np.asarray(coefficients, dtype=np.float64)
+    single = single_state and coeffs.ndim == 1
+    coeffs = np.ascontiguousarray(np.atleast_2d(coeffs))
+    n = max(x.shape[0], coeffs.shape[0])
+    x = np.ascontiguousarray(np.broadcast_to(x, (n, STATE_DIM)))
+    coeffs = np.ascontiguousarray(np.broadcast_to(coeffs, (n, coeffs.shape[1])))
+    states = np.empty((n, n_control + 1, STATE_DIM))
+    torques = np.empty((n, n_control))
+    _zoh_polynomial_batch(
+        params.coefficients(), x, coeffs, float(period), float(dt), n_control, int(substeps), states, torques
+    )
+    return (states[0], torques[0]) if single else (states, torques)
+
+
+@numba.njit(cache=True)
+def _step_jacobian_batch(
+    p: FloatArray, x: FloatArray, tau: FloatArray, dt: float, substeps: int, eps: float, A: FloatArray, B: FloatArray
+) -> None:
+    h = dt / substeps
+    for i in range(x.shape[0]):
+        for j in range(5):
+            plus = np.empty(4)
+            minus = np.empty(4)
+            for sign in range(2):
+                d = eps if sign == 0 else -eps
+                y0, y1, y2, y3, t = x[i, 0], x[i, 1], x[i, 2], x[i, 3], tau[i]
+                if j == 0:
+                    y0 += d
+                elif j == 1:
+                    y1 += d
+                elif j == 2:
+                    y2 += d
+                elif j == 3:
+                    y3 += d
+                else:
+                    t += d
+                r0, r1, r2, r3 = _rk4_torque_one(p, y0, y1, y2, y3, t, h, substeps)
+                target = plus if sign == 0 else minus
+                target[0], target[1], target[2], target[3] = r0, r1, r2, r3
+            for r in range(4):
+                value = (plus[r] - minus[r]) / (2.0 * eps)
+                if j < 4:
+                    A[i, r, j] = value
+                else:
+                    B[i, r] = value
+
+
+def step_jacobians(
+    params: ArmParameters, states: ArrayLike, torques: ArrayLike, dt: float, substeps: int = 4, eps: float = 1e-6
+) -> tuple[FloatArray, FloatArray]:
+    """Jacobians ``A = d step / d x`` (N, 4, 4) and ``B = d step / d tau`` (N, 4) of :func:`step`, by central differences."""
+    validate_integration(dt, substeps)
+    x, _ = _as_states(states)
+    tau = _as_inputs(torques, x.shape[0], "torques")
+    A = np.empty((x.shape[0], STATE_DIM, STATE_DIM))
+    B = np.empty((x.shape[0], STATE_DIM))
+    _step_jacobian_batch(params.coefficients(), x, tau, float(dt), int(substeps), float(eps), A, B)
+    return A, B

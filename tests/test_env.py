@@ -1,0 +1,225 @@
+"""Gymnasium conventions, determinism and input validation of Underactuated2R-v0."""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import underactuated2r
+from underactuated2r import model
+from underactuated2r.model import ArmParameters
+from underactuated2r.tasks import distance_to_singular
+
+
+def make(**kwargs: object) -> gym.Env:
+    return gym.make("Underactuated2R-v0", **kwargs)
+
+
+def test_registration_and_time_limit() -> None:
+    env = gym.make("underactuated2r:Underactuated2R-v0")
+    assert env.spec is not None and env.spec.max_episode_steps == underactuated2r.MAX_EPISODE_STEPS
+    assert env.spec.max_episode_steps * env.unwrapped.dt == pytest.approx(10.0)
+    env.reset(seed=0)
+    steps, truncated = 0, False
+    while not truncated:
+        *_, terminated, truncated, _ = env.step(np.zeros(1, dtype=np.float32))
+        assert not terminated
+        steps += 1
+    assert steps == 1000
+
+
+def test_gymnasium_env_checker_passes() -> None:
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(make().unwrapped, skip_render_check=False)
+        check_env(make(render_mode="rgb_array").unwrapped)
+    check_env(make())
+
+
+def test_sb3_env_checker_passes() -> None:
+    sb3_checker = pytest.importorskip("stable_baselines3.common.env_checker")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        sb3_checker.check_env(make(), warn=True)
+
+
+def test_spaces_and_observation_layout() -> None:
+    env = make()
+    assert env.action_space == gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+    assert env.observation_space.shape == (12,) and env.observation_space.dtype == np.float32
+    task = underactuated2r.Task((0.3, 0.9, 1.0, -2.0), (-0.4, 1.2))
+    obs, info = env.reset(seed=0, options=task.options())
+    q1, q2, dq1, dq2 = task.initial_state
+    expected = [math.cos(q1), math.sin(q1), math.cos(q2), math.sin(q2), dq1 / 10, dq2 / 10]
+    expected += [math.cos(-0.4), math.sin(-0.4), math.cos(1.2), math.sin(1.2), -0.7 / math.pi, 0.3 / math.pi]
+    np.testing.assert_allclose(obs, expected, rtol=1e-6, atol=1e-7)
+    np.testing.assert_array_equal(info["state"], task.initial_state)
+    np.testing.assert_allclose(info["error"], [-0.7, 0.3], atol=1e-12)
+    assert info["time"] == 0.0 and info["is_success"] is False
+
+
+def test_step_follows_model_and_reports_torque() -> None:
+    env = make(torque_limit=3.0)
+    _, info = env.reset(seed=1)
+    x = info["state"]
+    _, reward, _, _, info = env.step(np.array([0.5], dtype=np.float32))
+    np.testing.assert_array_equal(info["state"], model.step(ArmParameters(), x, 1.5, dt=0.01, substeps=8))
+    assert info["torque"] == 1.5 and info["action_clipped"] is False
+    assert info["time"] == pytest.approx(0.01)
+    e, dq = info["error"], info["state"][2:]
+    assert reward == pytest.approx(-(e @ e + 0.01 * dq @ dq + 0.001 * 0.25))
+
+
+def test_seeded_rollouts_are_identical() -> None:
+    def run() -> np.ndarray:
+        env = make()
+        env.reset(seed=123)
+        env.action_space.seed(5)
+        states = []
+        for _ in range(200):
+            *_, info = env.step(env.action_space.sample())
+            states.append(info["state"])
+        return np.asarray(states)
+
+    first, second = run(), run()
+    assert np.array_equal(first, second)
+    env = make()
+    assert not np.array_equal(env.reset(seed=1)[0], env.reset(seed=2)[0])
+
+
+def test_default_distribution_covers_errors_and_avoids_singular_set() -> None:
+    env = make()
+    errors, theta2 = [], []
+    for seed in range(400):
+        _, info = env.reset(seed=seed)
+        errors.append(info["error"])
+        theta2 += [info["state"][1], info["target"][1]]
+        assert np.all(info["state"][2:] == 0.0)
+    errors = np.asarray(errors)
+    assert np.all(np.abs(errors) <= 1.0 + 1e-12)
+    assert errors.min(axis=0).max() < -0.95 and errors.max(axis=0).min() > 0.95  # both signs, up to 1 rad
+    assert np.min(distance_to_singular(np.asarray(theta2))) >= 0.2
+
+
+@pytest.mark.parametrize("action", [np.array([np.nan]), np.array([np.inf]), np.zeros(2), np.zeros((1, 1)), "a"])
+def test_bad_actions_raise_and_leave_state_untouched(action: object) -> None:
+    env = make()
+    _, info = env.reset(seed=0)
+    with pytest.raises(ValueError, match="action"):
+        env.step(action)
+    np.testing.assert_array_equal(env.unwrapped.state, info["state"])
+
+
+def test_out_of_range_actions_are_clipped_and_flagged() -> None:
+    env = make()
+    env.reset(seed=0)
+    *_, info = env.step(np.array([7.0]))
+    assert info["action_clipped"] is True and info["torque"] == env.unwrapped.torque_limit
+    *_, info = env.step(np.array([-1.0]))
+    assert info["action_clipped"] is False and info["torque"] == -env.unwrapped.torque_limit
+
+
+@pytest.mark.parametrize(
+    ("options", "match"),
+    [
+        ({"initial_state": [0.0, math.nan]}, "initial_state"),
+        ({"initial_state": [0.0, 0.5, 1.0]}, "initial_state"),
+        ({"target": [0.0]}, "target"),
+        ({"target": [0.0, math.inf]}, "target"),
+        ({"target": [0.0, math.pi / 2]}, "singular"),
+        ({"target": [0.0, 0.05]}, "singular"),
+        ({"goal": [0.0, 1.0]}, "unknown reset option"),
+        ({"initial_state": [0.0, 0.5, 1e6, 0.0]}, "initial_state"),
+    ],
+)
+def test_invalid_reset_options_are_rejected(options: dict, match: str) -> None:
+    env = make()
+    with pytest.raises(ValueError, match=match):
+        env.reset(seed=0, options=options)
+
+
+def test_singular_target_allowed_with_warning() -> None:
+    env = make()
+    with pytest.warns(UserWarning, match="singular"):
+        _, info = env.reset(seed=0, options={"target": [0.0, 0.0], "allow_singular": True})
+    assert np.array_equal(info["target"], [0.0, 0.0])
+
+
+def test_two_element_initial_state_means_rest_and_missing_target_is_drawn() -> None:
+    env = make()
+    _, info = env.reset(seed=3, options={"initial_state": [0.1, 0.9]})
+    np.testing.assert_array_equal(info["state"], [0.1, 0.9, 0.0, 0.0])
+    assert distance_to_singular(info["target"][1]) >= 0.2
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"dt": 0.0}, "dt"),
+        ({"dt": math.nan}, "dt"),
+        ({"substeps": 0}, "substeps"),
+        ({"torque_limit": -1.0}, "torque_limit"),
+        ({"m2": 0.0}, "m2"),
+        ({"lc1": 0.9}, "lc1"),
+        ({"position_weight": -1.0}, "position_weight"),
+        ({"max_error": 5.0}, "max_error"),
+        ({"singular_margin": 1.0}, "singular_margin"),
+        ({"mass": 1.0}, "unknown argument"),
+        ({"render_mode": "ascii"}, "render_mode"),
+    ],
+)
+def test_invalid_kwargs_are_rejected(kwargs: dict, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        make(**kwargs)
+
+
+def test_physical_kwargs_reach_the_model() -> None:
+    env = make(m2=0.7, l1=0.4, b2=0.01)
+    params = env.unwrapped.params
+    assert (params.m2, params.l1, params.b2) == (0.7, 0.4, 0.01)
+    assert make(params=ArmParameters.uniform_rods(m2=0.2)).unwrapped.params.m2 == 0.2
+
+
+def test_success_flag_and_termination() -> None:
+    env = make(terminate_on_success=True, success_bonus=1.0)
+    env.reset(seed=0, options={"initial_state": [0.5, 0.8, 0.0, 0.0], "target": [0.5, 0.8]})
+    _, reward, terminated, _, info = env.step(np.zeros(1))
+    assert info["is_success"] and terminated and reward == pytest.approx(1.0)
+    env = make()
+    env.reset(seed=0, options={"initial_state": [0.5, 0.8, 0.0, 0.04], "target": [0.5 + 0.009, 0.8]})
+    *_, terminated, _, info = env.step(np.zeros(1))
+    assert info["is_success"] and not terminated
+
+
+def test_extreme_but_valid_inputs_stay_finite() -> None:
+    env = make(torque_limit=50.0)
+    env.reset(seed=0, options={"initial_state": [0.0, 0.3, 90.0, -90.0]})
+    for k in range(1000):
+        obs, *_, info = env.step(np.array([1.0 if (k // 37) % 2 else -1.0]))
+        assert np.all(np.isfinite(info["state"])) and np.all(np.isfinite(obs))
+        assert env.observation_space.contains(obs)
+
+
+def test_rgb_array_render_draws_the_arm() -> None:
+    env = make(render_mode="rgb_array")
+    env.reset(seed=0)
+    env.step(np.array([1.0]))
+    frame = env.render()
+    assert frame.shape == (400, 400, 3) and frame.dtype == np.uint8
+    assert len(np.unique(frame.reshape(-1, 3), axis=0)) >= 5  # background, ghost, two links, torque bar
+    assert env.metadata["render_fps"] == 50
+    env.close()
+
+
+def test_human_render_with_dummy_display(monkeypatch: pytest.MonkeyPatch) -> None:
+    pytest.importorskip("pygame")
+    monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
+    env = make(render_mode="human")
+    env.reset(seed=0)
+    env.step(np.array([0.2]))
+    env.close()
