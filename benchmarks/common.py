@@ -1,0 +1,64 @@
+"""Shared helpers of the benchmark scripts: the machine record and result writing."""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import os
+import platform
+import shlex
+import sys
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+RESULTS = Path(__file__).resolve().parent / "results"
+PACKAGES = ("underactuated2r", "numpy", "scipy", "numba", "gymnasium", "stable-baselines3", "torch", "sympy")
+
+
+def cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def machine_record() -> dict[str, Any]:
+    """Who, where and how: the exact command, date, CPU, cores and package versions."""
+    versions = {}
+    for name in PACKAGES:
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            versions[name] = "not installed"
+    return {
+        "command": "python " + " ".join(shlex.quote(a) for a in sys.argv),
+        "date": _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
+        "platform": platform.platform(),
+        "python": platform.python_version(),
+        "cpu": cpu_model(),
+        "cores": os.cpu_count(),
+        "packages": versions,
+    }
+
+
+def machine_markdown(record: dict[str, Any]) -> str:
+    packages = ", ".join(f"{k} {v}" for k, v in record["packages"].items())
+    return (
+        f"- Command: `{record['command']}`\n- Date: {record['date']}\n"
+        f"- Machine: {record['cpu']}, {record['cores']} cores, {record['platform']}, Python {record['python']}\n"
+        f"- Packages: {packages}\n"
+    )
+
+
+def write_results(name: str, markdown: str, data: dict[str, Any]) -> tuple[Path, Path]:
+    """Write ``results/<name>.md`` and ``results/<name>.json``; both carry the machine record."""
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    record = machine_record()
+    md_path, json_path = RESULTS / f"{name}.md", RESULTS / f"{name}.json"
+    md_path.write_text(markdown.rstrip() + "\n\n## Machine\n\n" + machine_markdown(record))
+    json_path.write_text(json.dumps({"machine": record, **data}, indent=2, default=float) + "\n")
+    return md_path, json_path
