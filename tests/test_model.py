@@ -120,7 +120,9 @@ def test_batch_equals_single_calls() -> None:
     singles = np.array([model.step(P, x, t, dt=0.01, substeps=4) for x, t in zip(RNG_STATES, taus, strict=True)])
     assert np.array_equal(batch, singles)
     acc_batch = model.accelerations(P, RNG_STATES, taus)
-    assert np.array_equal(acc_batch, np.array([model.accelerations(P, x, t) for x, t in zip(RNG_STATES, taus, strict=True)]))
+    assert np.array_equal(
+        acc_batch, np.array([model.accelerations(P, x, t) for x, t in zip(RNG_STATES, taus, strict=True)])
+    )
     out = np.empty(4)
     model.step_into(P.coefficients(), RNG_STATES[0].copy(), float(taus[0]), 0.01, 4, out)
     assert np.array_equal(out, batch[0])

@@ -18,6 +18,7 @@ if ENV_ID not in registry:
     register(
         id=ENV_ID,
         entry_point="underactuated2r.envs.underactuated2r:Underactuated2REnv",
+        vector_entry_point="underactuated2r.envs.vector:Underactuated2RVectorEnv",
         max_episode_steps=MAX_EPISODE_STEPS,
     )
 

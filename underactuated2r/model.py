@@ -390,6 +390,13 @@ def step_into(
     _rk4_torque_single(coefficients, state, torque, dt, substeps, out)
 
 
+def step_batch_into(
+    coefficients: FloatArray, states: FloatArray, torques: FloatArray, dt: float, substeps: int, out: FloatArray
+) -> None:
+    """Unchecked hot path of :func:`step` for a contiguous batch ``(N, 4)``; the vector env calls it."""
+    _rk4_torque_batch(coefficients, states, torques, dt, substeps, out)
+
+
 def simulate(params: ArmParameters, state: ArrayLike, torques: ArrayLike, dt: float, substeps: int = 8) -> FloatArray:
     """Roll out a torque sequence of shape ``(T,)`` or ``(T, N)``; returns states ``(T + 1, [N,] 4)``."""
     validate_integration(dt, substeps)

@@ -193,7 +193,7 @@ class Underactuated2REnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[NDArray[np.float32], dict[str, Any]]:
         super().reset(seed=seed)
-        initial, target = self._task_from_options(options)
+        initial, target = self.task_from_options(options, self.np_random)
         self._state[:] = initial
         self._target[:] = target
         self._time = 0.0
@@ -218,16 +218,8 @@ class Underactuated2REnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._time = self._steps * self.dt
         self._last_torque = torque
         obs, info = self._observe(clipped)
-        e1, e2 = info["error"]
-        dq1, dq2 = self._state[2], self._state[3]
         success = info["is_success"]
-        reward = -(
-            self.position_weight * (e1 * e1 + e2 * e2)
-            + self.velocity_weight * (dq1 * dq1 + dq2 * dq2)
-            + self.torque_weight * a * a
-        )
-        if success:
-            reward += self.success_bonus
+        reward = self.reward(info["error"][0], info["error"][1], self._state[2], self._state[3], a, success)
         terminated = self.terminate_on_success and success
         if self.render_mode == "human":
             self.render()
@@ -256,6 +248,15 @@ class Underactuated2REnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             self._renderer.close()
             self._renderer = None
 
+    def reward(self, e1: Any, e2: Any, dq1: Any, dq2: Any, action: Any, success: Any) -> Any:
+        """The documented reward; floats or arrays (the vector env calls it batched)."""
+        cost = (
+            self.position_weight * (e1 * e1 + e2 * e2)
+            + self.velocity_weight * (dq1 * dq1 + dq2 * dq2)
+            + self.torque_weight * action * action
+        )
+        return -cost + self.success_bonus * success
+
     # ------------------------------------------------------------ accessors
     @property
     def state(self) -> NDArray[np.float64]:
@@ -283,7 +284,10 @@ class Underactuated2REnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         }
         return obs, info
 
-    def _task_from_options(self, options: dict[str, Any] | None) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    def task_from_options(
+        self, options: dict[str, Any] | None, rng: np.random.Generator
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Validate ``reset`` options and return ``(initial_state, target)``, drawing missing parts from ``rng``."""
         options = {} if options is None else options
         if not isinstance(options, dict):
             raise ValueError(f"reset options must be a dict, got {type(options).__name__}")
@@ -303,7 +307,7 @@ class Underactuated2REnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
                     raise ValueError(message + " (pass allow_singular=True to override)")
                 warnings.warn(message, stacklevel=3)
         else:
-            target = self.task_distribution.sample_target(self.np_random)
+            target = self.task_distribution.sample_target(rng)
         if "initial_state" in options:
             initial = _finite_vector("initial_state", options["initial_state"], (2, 4))
             if initial.size == 2:
@@ -311,7 +315,7 @@ class Underactuated2REnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             if np.any(np.abs(initial[2:]) > self.max_speed):
                 raise ValueError(f"initial_state speeds must lie in [-{self.max_speed}, {self.max_speed}] rad/s")
         else:
-            initial = self.task_distribution.sample_initial(self.np_random, target)
+            initial = self.task_distribution.sample_initial(rng, target)
         return initial, target
 
 
@@ -335,8 +339,8 @@ class UniformBox(spaces.Box):
         return super().sample(mask, probability)
 
 
-@numba.njit(cache=True)
-def _write_observation(
+@numba.njit(cache=True, inline="always")
+def _observation_row(
     state: NDArray[np.float64], target: NDArray[np.float64], speed_scale: float, max_speed: float,
     obs: NDArray[np.float32], error: NDArray[np.float64],
 ) -> None:  # fmt: skip
@@ -350,6 +354,24 @@ def _write_observation(
     obs[8], obs[9] = math.cos(target[1]), math.sin(target[1])
     obs[10], obs[11] = e1 / math.pi, e2 / math.pi
     error[0], error[1] = e1, e2
+
+
+@numba.njit(cache=True)
+def _write_observation(
+    state: NDArray[np.float64], target: NDArray[np.float64], speed_scale: float, max_speed: float,
+    obs: NDArray[np.float32], error: NDArray[np.float64],
+) -> None:  # fmt: skip
+    _observation_row(state, target, speed_scale, max_speed, obs, error)
+
+
+@numba.njit(cache=True)
+def write_observations(
+    states: NDArray[np.float64], targets: NDArray[np.float64], speed_scale: float, max_speed: float,
+    obs: NDArray[np.float32], errors: NDArray[np.float64],
+) -> None:  # fmt: skip
+    """Batched observations ``(N, 12)`` and wrapped errors ``(N, 2)``: the same arithmetic as one env."""
+    for i in range(states.shape[0]):
+        _observation_row(states[i], targets[i], speed_scale, max_speed, obs[i], errors[i])
 
 
 def _action_value(action: Any) -> float:
