@@ -152,7 +152,9 @@ class ArmParameters:
 @numba.njit(cache=True, fastmath=False, inline="always")
 def _passive_acceleration(p: FloatArray, s2: float, c2: float, dq1: float, dq2: float, ddq1: float) -> float:
     """Eq. (2b) with passive-joint friction: the only law the passive joint obeys."""
-    friction2 = p[_B2] * dq2 + p[_C2] * math.tanh(dq2 / p[_VC])
+    friction2 = p[_B2] * dq2
+    if p[_C2] != 0.0:  # tanh is the costliest operation of a step; skip it for the frictionless default
+        friction2 += p[_C2] * math.tanh(dq2 / p[_VC])
     return -((p[_D] + p[_B] * c2) * ddq1 + p[_B] * s2 * dq1 * dq1 + friction2) / p[_D]
 
 

@@ -1,0 +1,543 @@
+"""Cycle planner of the reference expert: exact-model shooting with a cyclic polynomial input.
+
+One cycle of period ``T`` drives joint 1 with the acceleration
+
+    u(s) = s (1 - s) sum_k a_k P_k(2 s - 1) / T^2,     s = t / T,
+
+a Legendre-weighted enlargement of the paper's fifth-order input (33). The factor
+``s (1 - s)`` keeps the paper's boundary conditions ``u(0) = u(T) = 0`` (28), so the torque
+is continuous from one cycle to the next. The paper's family also builds ``dtheta1(T) =
+dtheta1(0)`` into the polynomial, which leaves a nonzero start speed uncorrected (notes
+§6); here ``dtheta1(T) = 0`` is one of the four shooting equations instead:
+
+    theta_i(T) = theta_id - eta e_i(0)   (contraction, Eq. 29),   dtheta_1(T) = dtheta_2(T) = 0.
+
+The flow map is the expert model's own discrete flow: the computed torque of the planned
+acceleration is held over each control step and integrated by RK4
+(:func:`underactuated2r.model.rollout_acceleration_polynomial_zoh`), so a plan is exactly
+executable on its model, at the env's control rate. With ``K >= 4`` unknowns and 4
+equations the solver takes least-norm damped Gauss-Newton (Levenberg-Marquardt) steps
+with finite-difference Jacobians; every perturbation of every candidate goes into one
+batched integration per iteration.
+
+Without friction the equations are homogeneous of degree 2 in time derivatives, so in
+the normalised coefficients ``a`` a rest-to-rest solution does not depend on ``T``: ``T``
+only scales accelerations and torques by ``1 / T^2``. Feasibility is geometric, so the
+planner solves in normalised time and then stretches ``T`` until the peak torque fits.
+Warm starts come from the previous plan and from a library of rest-to-rest solutions over
+``(theta2(0), e1, e2)`` (the problem is invariant under a shift of theta1 and under the
+mirror ``theta -> -theta``), then from random multi-starts, then from intermediate
+targets.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import numpy as np
+from numpy.polynomial import legendre, polynomial
+from numpy.typing import NDArray
+
+from underactuated2r.metrics import wrap_angle
+from underactuated2r.model import ArmParameters, integrate_acceleration_polynomial, rollout_acceleration_polynomial_zoh
+
+FloatArray = NDArray[np.float64]
+
+
+@lru_cache(maxsize=8)
+def basis_matrix(n_basis: int) -> FloatArray:
+    """Row ``k``: ascending monomial coefficients in ``s`` of ``s (1 - s) P_k(2 s - 1)``, shape ``(K, K + 2)``."""
+    if n_basis < 1:
+        raise ValueError(f"n_basis must be >= 1, got {n_basis}")
+    rows = np.zeros((n_basis, n_basis + 2))
+    for k in range(n_basis):
+        in_x = legendre.leg2poly(np.eye(n_basis)[k, : k + 1])
+        in_s = np.zeros(1)
+        for j, c in enumerate(in_x):
+            in_s = polynomial.polyadd(in_s, c * polynomial.polypow([-1.0, 2.0], j))
+        in_s = polynomial.polymul(in_s, [0.0, 1.0, -1.0])
+        rows[k, : in_s.size] = in_s
+    rows.setflags(write=False)
+    return rows
+
+
+def paper_family_coefficients(a1: float, a2: float, a3: float) -> FloatArray:
+    """The paper's Eq. (33) as ascending monomial coefficients: ``u(0) = u(1) = 0`` and ``int u = 0``."""
+    return np.array(
+        [0.0, a1, a2, a3, -(10 * a1 + 5 * a2 + 2.5 * a3), 9 * a1 + 4 * a2 + 1.5 * a3],
+        dtype=np.float64,
+    )
+
+
+def with_H(params: ArmParameters, H: float) -> ArmParameters:
+    """The model with its passive-joint constant moved to ``H`` by scaling ``l1``.
+
+    The planned motion depends on the arm only through ``H``; the torques also depend on
+    the other inertias, which keep their nominal values.
+    """
+    if not (math.isfinite(H) and H > 0):
+        raise ValueError(f"H must be finite and > 0, got {H!r}")
+    return params.scaled(l1=H / params.H)
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Tuning of :class:`CyclePlanner` (defaults chosen on tuning seeds < 10_000).
+
+    Attributes:
+        n_basis: number of Legendre terms ``K`` (>= 4: four shooting equations).
+        substeps: RK4 substeps per control step of the planning model.
+        torque_margin: plans keep ``peak |tau| <= torque_margin * torque_limit``.
+        max_period_factor: the period never grows beyond this multiple of the default.
+        tolerance: shooting residual accepted (rad, and rad for speed times ``T``).
+        max_iterations: LM iterations per solve.
+        coarse_steps: RK4 steps per period of the continuous model used for the search.
+        coarse_tolerance: residual at which a coarse solution is handed to the exact polish.
+        polish_count: how many coarse solutions are polished on the exact discrete flow.
+        n_random: random multi-starts when warm starts fail.
+        random_scale: (low, high) of the log-uniform scale of random normalised starts.
+        library_candidates: library solutions tried per solve.
+    """
+
+    n_basis: int = 8
+    substeps: int = 4
+    torque_margin: float = 0.9
+    max_period_factor: float = 4.0
+    tolerance: float = 1e-9
+    max_iterations: int = 40
+    coarse_steps: int = 60
+    coarse_tolerance: float = 1e-5
+    polish_count: int = 4
+    n_random: int = 24
+    random_scale: tuple[float, float] = (20.0, 600.0)
+    library_candidates: int = 6
+
+    def __post_init__(self) -> None:
+        if not 4 <= self.n_basis <= 16:
+            raise ValueError(f"PlannerConfig.n_basis must lie in [4, 16], got {self.n_basis}")
+        if not 0.0 < self.torque_margin <= 1.0:
+            raise ValueError(f"PlannerConfig.torque_margin must lie in (0, 1], got {self.torque_margin}")
+        if not self.max_period_factor >= 1.0:
+            raise ValueError(f"PlannerConfig.max_period_factor must be >= 1, got {self.max_period_factor}")
+
+
+@dataclass
+class CyclePlan:
+    """One solved (or failed) cycle: the normalised coefficients, the period and the planned rollout."""
+
+    success: bool
+    reason: str
+    coefficients: FloatArray  # normalised a_k, shape (K,)
+    period: float
+    goal: FloatArray  # planned end state (4,)
+    states: FloatArray = field(default_factory=lambda: np.zeros((0, 4)))  # (n + 1, 4)
+    torques: FloatArray = field(default_factory=lambda: np.zeros(0))  # (n,)
+    residual: float = math.inf
+    iterations: int = 0
+    candidates: int = 0
+    solve_time: float = 0.0
+    via: bool = False  # True when the plan stops at an intermediate target
+
+    @property
+    def peak_torque(self) -> float:
+        return float(np.max(np.abs(self.torques))) if self.torques.size else 0.0
+
+    def effort(self, dt: float) -> float:
+        return float(np.sum(self.torques**2) * dt)
+
+
+class ShootingProblem:
+    """Residuals of the four cycle equations for a batch of coefficient sets, one model and one period.
+
+    With ``coarse_steps`` the flow is the continuous PFL model integrated by RK4 in that
+    many steps (about 10x cheaper): the search runs there, and the polish on the exact
+    discrete (ZOH) flow then needs only a few iterations.
+    """
+
+    def __init__(
+        self, params: ArmParameters, dt: float, substeps: int, n_basis: int, period: float, coarse_steps: int = 0
+    ) -> None:
+        self.params, self.dt, self.substeps, self.period = params, dt, substeps, period
+        self.coarse_steps = coarse_steps
+        self.basis = basis_matrix(n_basis) / period**2
+
+    def rollout(self, x0: FloatArray, a: FloatArray) -> tuple[FloatArray, FloatArray]:
+        return rollout_acceleration_polynomial_zoh(
+            self.params, x0, np.atleast_2d(a) @ self.basis, self.period, self.dt, self.substeps
+        )
+
+    def residuals(self, x0: FloatArray, goal: FloatArray, a: FloatArray) -> FloatArray:
+        """``(N, 4)``: end-state error, speeds times ``T`` so every entry is in rad."""
+        if self.coarse_steps:
+            coeffs = np.atleast_2d(a) @ self.basis
+            r = integrate_acceleration_polynomial(self.params, x0, coeffs, self.period, self.coarse_steps) - goal
+        else:
+            states, _ = self.rollout(x0, a)
+            r = states[:, -1, :] - goal
+        r[:, 2:] *= self.period
+        return r
+
+
+def solve_batch(
+    problem: ShootingProblem,
+    x0: FloatArray,
+    goal: FloatArray,
+    a0: FloatArray,
+    tolerance: float,
+    max_iterations: int,
+) -> tuple[FloatArray, FloatArray, int]:
+    """Least-norm Levenberg-Marquardt on many starts at once.
+
+    ``x0`` and ``goal`` are ``(N, 4)`` (or broadcastable), ``a0`` is ``(N, K)``. The step is
+    ``-J^T (J J^T + mu I)^-1 r``: with more unknowns than equations it is the smallest
+    change of the coefficients that cancels the linearised residual, so a warm start stays
+    near its own (low-effort) branch. SciPy's LM needs at least as many residuals as
+    unknowns, so the iteration is written out here; each iteration is one batched
+    integration of all forward-difference perturbations plus one of the trial steps.
+    Returns the coefficients, the residual norms and the iterations used.
+    """
+    a = np.array(a0, dtype=np.float64, copy=True)
+    n, k = a.shape
+    x0 = np.ascontiguousarray(np.broadcast_to(x0, (n, 4)))
+    goal = np.ascontiguousarray(np.broadcast_to(goal, (n, 4)))
+    r = problem.residuals(x0, goal, a)
+    norm = np.linalg.norm(r, axis=1)
+    norm[~np.isfinite(norm)] = np.inf
+    mu = np.full(n, 1e-3)
+    alive = np.isfinite(norm)
+    eye_k, eye_4 = np.eye(k), np.eye(4)
+    iterations = 0
+    for iterations in range(1, max_iterations + 1):  # noqa: B007
+        idx = np.flatnonzero(alive & (norm > tolerance))
+        if idx.size == 0:
+            break
+        m = idx.size
+        h = 1e-6 * (1.0 + np.max(np.abs(a[idx]), axis=1))
+        perturbed = (a[idx, None, :] + h[:, None, None] * eye_k).reshape(m * k, k)
+        rp = problem.residuals(np.repeat(x0[idx], k, axis=0), np.repeat(goal[idx], k, axis=0), perturbed)
+        jac = ((rp.reshape(m, k, 4) - r[idx, None, :]) / h[:, None, None]).transpose(0, 2, 1)  # (m, 4, k)
+        jjt = jac @ jac.transpose(0, 2, 1)
+        scale = np.trace(jjt, axis1=1, axis2=2) / 4.0 + 1e-300
+        system = jjt + (mu[idx] * scale)[:, None, None] * eye_4
+        try:
+            step = -np.einsum("mik,mi->mk", jac, np.linalg.solve(system, r[idx][..., None])[..., 0])
+        except np.linalg.LinAlgError:
+            alive[idx] = False
+            break
+        trial = a[idx] + step
+        rt = problem.residuals(x0[idx], goal[idx], trial)
+        nt = np.linalg.norm(rt, axis=1)
+        nt[~np.isfinite(nt)] = np.inf
+        better = nt < norm[idx]
+        good, bad = idx[better], idx[~better]
+        a[good], r[good], norm[good] = trial[better], rt[better], nt[better]
+        mu[good] = np.maximum(mu[good] / 5.0, 1e-12)
+        mu[bad] *= 8.0
+        alive[bad[mu[bad] > 1e8]] = False
+    return a, norm, iterations
+
+
+def _mirror_sign(theta2: float) -> float:
+    return 1.0 if wrap_angle(float(theta2)) >= 0.0 else -1.0
+
+
+@dataclass(frozen=True)
+class SolutionLibrary:
+    """Rest-to-rest solutions (``eta = 0``, normalised time) on a grid over ``theta2(0) in [0, pi]`` and ``(e1, e2)``.
+
+    ``coefficients[i, j, l]`` solves the problem at ``theta2_grid[i]``, ``e_grid[j]``,
+    ``e_grid[l]`` (NaN where none was found), on a model with constant ``H``.
+    """
+
+    H: float
+    theta2_grid: FloatArray
+    e_grid: FloatArray
+    coefficients: FloatArray  # (n_theta2, n_e, n_e, K)
+
+    def candidates(self, theta2: float, e1: float, e2: float, count: int) -> FloatArray:
+        """Up to ``count`` stored solutions of the nearest grid points, mirrored for ``theta2 < 0``."""
+        sign = _mirror_sign(theta2)
+        t2, d1, d2 = abs(float(wrap_angle(float(theta2)))), sign * e1, sign * e2
+        dist = (
+            ((self.theta2_grid[:, None, None] - t2) / 0.3) ** 2
+            + ((self.e_grid[None, :, None] - d1) / 0.5) ** 2
+            + ((self.e_grid[None, None, :] - d2) / 0.5) ** 2
+        )
+        valid = np.all(np.isfinite(self.coefficients), axis=-1)
+        dist = np.where(valid, dist, np.inf).reshape(-1)
+        order = np.argsort(dist)[:count]
+        order = order[np.isfinite(dist[order])]
+        return sign * self.coefficients.reshape(-1, self.coefficients.shape[-1])[order]
+
+    def save(self, path: str) -> None:
+        np.savez_compressed(
+            path, H=self.H, theta2_grid=self.theta2_grid, e_grid=self.e_grid, coefficients=self.coefficients
+        )
+
+    @classmethod
+    def load(cls, path: str) -> SolutionLibrary:
+        with np.load(path) as data:
+            return cls(float(data["H"]), data["theta2_grid"], data["e_grid"], data["coefficients"])
+
+
+def build_library(
+    params: ArmParameters,
+    dt: float = 0.01,
+    config: PlannerConfig | None = None,
+    theta2_grid: FloatArray | None = None,
+    e_grid: FloatArray | None = None,
+    n_random: int = 6,
+    seed: int = 0,
+    sweeps: int = 2,
+) -> SolutionLibrary:
+    """Solve the rest-to-rest problem on a grid: random starts everywhere, then neighbour continuation.
+
+    Each grid point keeps its least-peak-torque solution; since torques scale as ``1 / T^2``
+    that is also the one needing the shortest period.
+    """
+    cfg = config or PlannerConfig()
+    t2 = np.linspace(0.0, math.pi, 13) if theta2_grid is None else np.asarray(theta2_grid, dtype=np.float64)
+    eg = np.linspace(-1.0, 1.0, 9) if e_grid is None else np.asarray(e_grid, dtype=np.float64)
+    k = cfg.n_basis
+    problem = ShootingProblem(params, dt, cfg.substeps, k, 1.0, cfg.coarse_steps)
+    grid = np.stack(np.meshgrid(t2, eg, eg, indexing="ij"), -1).reshape(-1, 3)
+    x0 = np.zeros((len(grid), 4))
+    x0[:, 1] = grid[:, 0]
+    goal = x0.copy()
+    goal[:, 0] += grid[:, 1]
+    goal[:, 1] += grid[:, 2]
+    best = np.full((len(grid), k), np.nan)
+    best_peak = np.full(len(grid), np.inf)
+    rng = np.random.default_rng(seed)
+
+    def offer(points: FloatArray, starts: FloatArray) -> None:
+        a, norm, _ = solve_batch(problem, x0[points], goal[points], starts, cfg.coarse_tolerance, cfg.max_iterations)
+        ok = norm <= cfg.coarse_tolerance
+        if not np.any(ok):
+            return
+        _, torques = problem.rollout(x0[points[ok]], a[ok])
+        peak = np.max(np.abs(torques), axis=1)
+        for p, coeff, pk in zip(points[ok], a[ok], peak, strict=True):
+            if pk < best_peak[p]:
+                best_peak[p], best[p] = pk, coeff
+
+    lo, hi = np.log(cfg.random_scale[0]), np.log(cfg.random_scale[1])
+    points = np.repeat(np.arange(len(grid)), n_random)
+    starts = rng.normal(size=(len(points), k)) * np.exp(rng.uniform(lo, hi, (len(points), 1)))
+    offer(points, starts)
+    shape = (len(t2), len(eg), len(eg))
+    for _ in range(sweeps):
+        index = np.arange(len(grid)).reshape(shape)
+        pts, sts = [], []
+        for axis in range(3):
+            for shift in (-1, 1):
+                src = np.roll(index, shift, axis=axis)
+                edge = [slice(None)] * 3
+                edge[axis] = 0 if shift == 1 else -1
+                valid = np.ones(shape, dtype=bool)
+                valid[tuple(edge)] = False
+                dst, srcs = index[valid], src[valid]
+                has = np.isfinite(best[srcs, 0])
+                pts.append(dst[has])
+                sts.append(best[srcs[has]])
+        offer(np.concatenate(pts), np.concatenate(sts))
+    return SolutionLibrary(params.H, t2, eg, best.reshape(*shape, k))
+
+
+class CyclePlanner:
+    """Plans one steering cycle from a measured state; see the module docstring.
+
+    Args:
+        params: the planning model (possibly wrong; ``H`` can be overridden per call).
+        dt: control step (s); the period is rounded up to a whole number of steps.
+        torque_limit: the plant's torque limit (N m).
+        period: the default period ``T`` (s).
+        eta: contraction ratio of the joint errors per cycle, in ``[0, 1)``.
+        config: solver settings.
+        library: warm-start library (None: random starts only).
+        seed: seed of the multi-start generator.
+    """
+
+    def __init__(
+        self,
+        params: ArmParameters,
+        dt: float,
+        torque_limit: float,
+        period: float = 1.0,
+        eta: float = 0.0,
+        config: PlannerConfig | None = None,
+        library: SolutionLibrary | None = None,
+        seed: int = 0,
+    ) -> None:
+        if not (math.isfinite(period) and period > 0):
+            raise ValueError(f"period must be finite and > 0 s, got {period!r}")
+        if not (math.isfinite(eta) and 0.0 <= eta < 1.0):
+            raise ValueError(f"eta must lie in [0, 1), got {eta!r}")
+        if not (math.isfinite(dt) and 0 < dt <= period):
+            raise ValueError(f"dt must lie in (0, period={period}] s, got {dt!r}")
+        if not (math.isfinite(torque_limit) and torque_limit > 0):
+            raise ValueError(f"torque_limit must be finite and > 0 N m, got {torque_limit!r}")
+        self.params, self.dt, self.torque_limit = params, float(dt), float(torque_limit)
+        self.period, self.eta = self._round_period(period), float(eta)
+        self.config = config or PlannerConfig()
+        self.library = library
+        self.rng = np.random.default_rng(seed)
+
+    def _round_period(self, period: float) -> float:
+        return max(1, math.ceil(period / self.dt - 1e-9)) * self.dt
+
+    def goal(self, state: FloatArray, target: FloatArray, eta: float | None = None) -> FloatArray:
+        """The contracted end state (29), unwrapped next to ``state``: ``theta_i(0) + (1 - eta) e_i(0)``, at rest."""
+        e = np.asarray(wrap_angle(np.asarray(target, dtype=np.float64) - state[:2]))
+        g = np.zeros(4)
+        g[:2] = state[:2] + (1.0 - (self.eta if eta is None else eta)) * e
+        return g
+
+    def plan(
+        self,
+        state: FloatArray,
+        target: FloatArray,
+        H: float | None = None,
+        previous: FloatArray | None = None,
+    ) -> CyclePlan:
+        """Solve one cycle from ``state`` (4,) towards ``target`` (2,). Never raises on a hard problem."""
+        started = time.perf_counter()
+        x0 = np.asarray(state, dtype=np.float64).reshape(4)
+        model = self.params if H is None or H == self.params.H else with_H(self.params, H)
+        goal = self.goal(x0, np.asarray(target, dtype=np.float64))
+        plan = self._solve(model, x0, goal, previous)
+        if not plan.success:
+            # Intermediate targets: part of the way first (continuation over the error), then the rest next cycle.
+            for fraction in (0.5, 0.25):
+                via = x0.copy()
+                via[2:] = 0.0
+                via[:2] += fraction * (goal[:2] - x0[:2])
+                trial = self._solve(model, x0, via, None)
+                trial.candidates += plan.candidates
+                if trial.success:
+                    trial.via, trial.reason = True, f"intermediate target at {fraction:.2f} of the error"
+                    plan = trial
+                    break
+        plan.solve_time = time.perf_counter() - started
+        return plan
+
+    def _starts(self, x0: FloatArray, goal: FloatArray, previous: FloatArray | None, model_H: float) -> FloatArray:
+        cfg, parts = self.config, []
+        if previous is not None and previous.shape == (cfg.n_basis,) and np.all(np.isfinite(previous)):
+            parts.append(previous[None])
+        if self.library is not None and self.library.coefficients.shape[-1] == cfg.n_basis:
+            e = goal[:2] - x0[:2]
+            parts.append(self.library.candidates(x0[1], e[0], e[1], cfg.library_candidates))
+        return np.concatenate(parts) if parts else np.zeros((0, cfg.n_basis))
+
+    def _random(self, count: int) -> FloatArray:
+        lo, hi = np.log(self.config.random_scale[0]), np.log(self.config.random_scale[1])
+        return self.rng.normal(size=(count, self.config.n_basis)) * np.exp(self.rng.uniform(lo, hi, (count, 1)))
+
+    def _converge(
+        self, model: ArmParameters, x0: FloatArray, goal: FloatArray, starts: FloatArray, period: float
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, int]:
+        """Coarse search from every start, exact polish of the lowest-norm few; returns the exact solutions."""
+        cfg = self.config
+        coarse = ShootingProblem(model, self.dt, cfg.substeps, cfg.n_basis, period, cfg.coarse_steps)
+        a, norm, its = solve_batch(coarse, x0, goal, starts, cfg.coarse_tolerance, cfg.max_iterations)
+        ok = np.flatnonzero(norm <= cfg.coarse_tolerance)
+        empty = np.zeros((0, cfg.n_basis))
+        if ok.size == 0:
+            return empty, np.zeros(0), np.zeros((0, 0, 4)), np.zeros((0, 0)), its
+        # ||a||^2 tracks the effort (the Legendre terms are nearly orthogonal): polish the cheapest.
+        ok = ok[np.argsort(np.sum(a[ok] ** 2, axis=1))[: cfg.polish_count]]
+        exact = ShootingProblem(model, self.dt, cfg.substeps, cfg.n_basis, period)
+        a2, n2, its2 = solve_batch(exact, x0, goal, a[ok], cfg.tolerance, cfg.max_iterations // 2)
+        good = n2 <= cfg.tolerance
+        if not np.any(good):
+            return empty, np.zeros(0), np.zeros((0, 0, 4)), np.zeros((0, 0)), its + its2
+        states, torques = exact.rollout(x0, a2[good])
+        return a2[good], n2[good], states, torques, its + its2
+
+    def _solve(self, model: ArmParameters, x0: FloatArray, goal: FloatArray, previous: FloatArray | None) -> CyclePlan:
+        cfg = self.config
+        limit = cfg.torque_margin * self.torque_limit
+        period = self.period
+        total_candidates, total_iterations = 0, 0
+        for starts in (self._starts(x0, goal, previous, model.H), self._random(cfg.n_random)):
+            if starts.shape[0] == 0:
+                continue
+            total_candidates += starts.shape[0]
+            a, norm, states, torques, its = self._converge(model, x0, goal, starts, period)
+            total_iterations += its
+            if a.shape[0] == 0:
+                continue
+            peak = np.max(np.abs(torques), axis=1)
+            effort = np.sum(torques**2, axis=1)
+            feasible = peak <= limit
+            if np.any(feasible):
+                i = int(np.flatnonzero(feasible)[np.argmin(effort[feasible])])
+                return CyclePlan(
+                    True, "solved", a[i], period, goal, states[i], torques[i], float(norm[i]),
+                    total_iterations, total_candidates,
+                )  # fmt: skip
+            # Torques scale as 1/T^2 (exactly from rest): stretch the period and re-converge.
+            best = a[int(np.argmin(peak))][None]
+            stretched = self._round_period(period * math.sqrt(float(np.min(peak)) / limit))
+            for _ in range(3):
+                if stretched > cfg.max_period_factor * self.period + 1e-9:
+                    break
+                a2, n2, st, tq, its = self._converge(model, x0, goal, best, stretched)
+                total_iterations += its
+                if a2.shape[0] == 0:
+                    break
+                pk = float(np.max(np.abs(tq[0])))
+                if pk <= limit:
+                    return CyclePlan(
+                        True, f"solved with period stretched to {stretched:.2f} s", a2[0], stretched, goal,
+                        st[0], tq[0], float(n2[0]), total_iterations, total_candidates,
+                    )  # fmt: skip
+                best = a2[:1]
+                stretched = self._round_period(stretched * math.sqrt(pk / limit) * 1.01)
+        return CyclePlan(
+            False, "no solution inside the torque limit", np.full(cfg.n_basis, np.nan), period, goal,
+            iterations=total_iterations, candidates=total_candidates,
+        )  # fmt: skip
+
+
+def _cache_path(key: str) -> str:
+    import os
+
+    root = os.environ.get("UNDERACTUATED2R_CACHE", os.path.join(os.path.expanduser("~"), ".cache", "underactuated2r"))
+    return os.path.join(root, f"steering_library_{key}.npz")
+
+
+@lru_cache(maxsize=4)
+def default_library(H: float = 1.5, n_basis: int = 8, coarse_steps: int = 60) -> SolutionLibrary:
+    """The warm-start library for a model with this ``H``, built once (about a minute) and cached on disk.
+
+    The rest-to-rest problem in normalised time depends on the arm only through ``H``, so
+    one library serves every period and torque limit. Set ``UNDERACTUATED2R_CACHE`` to move
+    the cache.
+    """
+    import hashlib
+    import os
+
+    key = hashlib.sha1(f"v1-{H:.6f}-{n_basis}-{coarse_steps}".encode()).hexdigest()[:12]
+    path = _cache_path(key)
+    if os.path.exists(path):
+        try:
+            return SolutionLibrary.load(path)
+        except (OSError, ValueError, KeyError):
+            pass  # a corrupt cache is rebuilt below
+    # Any arm with this H gives the same planned motion; uniform rods with l1 scaled give it.
+    base = ArmParameters()
+    config = PlannerConfig(n_basis=n_basis, coarse_steps=coarse_steps)
+    library = build_library(with_H(base, H), config=config, theta2_grid=np.linspace(0.0, math.pi, 19))
+    try:
+        os.makedirs(os.path.dirname(path), exist_ok=True)
+        tmp = path + f".{os.getpid()}.tmp.npz"
+        library.save(tmp)
+        os.replace(tmp, path)
+    except OSError:
+        pass  # caching is an optimisation only
+    return library
