@@ -20,10 +20,11 @@ import timeit
 
 import gymnasium as gym
 import numpy as np
-from common import write_results  # benchmarks/common.py: the script's own folder is on sys.path
 from gymnasium.utils.performance import benchmark_step
 
 import underactuated2r  # noqa: F401  (registers the env)
+
+from common import write_results  # benchmarks/common.py: the script's own folder is on sys.path
 
 ENVS = ("Underactuated2R-v0", "Acrobot-v1", "Pendulum-v1", "CartPole-v1")
 
