@@ -1,0 +1,272 @@
+"""The reference expert: iterative steering with a cyclic polynomial input, solved on the exact model.
+
+Every cycle (Lucibello & Oriolo's iterative steering):
+
+1. **Plan** from the measured state: :class:`~underactuated2r.control.planner.CyclePlanner`
+   solves the cycle equations by shooting through the model's own discrete flow, with
+   the current estimate of ``H``.
+2. **Execute** at the control rate: computed-torque feedforward from the plan plus a
+   full-state time-varying LQR along the planned trajectory
+   (:mod:`~underactuated2r.control.tracking`).
+3. **Identify** ``H`` from the cycle's measured trajectory
+   (:mod:`~underactuated2r.control.identification`) for the next plan.
+
+Inside a tight tolerance and at rest the expert holds still. When no plan is found it
+brakes joint 1 to rest and tries again; it never raises in the middle of an episode.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from underactuated2r.control.base import Controller
+from underactuated2r.control.identification import HEstimator
+from underactuated2r.control.planner import (
+    CyclePlan,
+    CyclePlanner,
+    PlannerConfig,
+    SolutionLibrary,
+    default_library,
+    with_H,
+)
+from underactuated2r.control.tracking import TrackingWeights, state_deviation, tvlqr_gains
+from underactuated2r.metrics import POS_TOL, VEL_TOL, joint_errors
+from underactuated2r.model import ArmParameters, torque_for_acceleration
+
+FloatArray = NDArray[np.float64]
+
+
+class SteeringExpert(Controller):
+    """Iterative-steering expert with the SB3 ``predict`` / ``reset`` interface.
+
+    Args:
+        params: the expert's model of the arm (possibly wrong); default the nominal arm.
+        dt: control step (s) of the env it drives.
+        torque_limit: the env's torque limit (N m).
+        period: default cycle period ``T`` (s); stretched per cycle when the torque needs it.
+        eta: error contraction per cycle (29), in ``[0, 1)``. Default 0: one-cycle
+            rest-to-rest. A rest-to-rest maneuver does not shrink with the error (notes
+            §4), so contracting in several cycles costs more cycles without making any of
+            them smaller or safer.
+        substeps: RK4 substeps per control step of the planning model.
+        speed_scale: the env's observation speed scale (rad/s).
+        identify: estimate ``H`` online and plan with the estimate.
+        library: warm-start library: True builds/loads the default one for the model's
+            ``H``, None disables it, or pass a :class:`SolutionLibrary`.
+        planner_config: solver settings.
+        tracking: TVLQR weights.
+        hold_position_tolerance, hold_speed_tolerance: inside these (rad, rad/s) the
+            expert holds still instead of starting another cycle.
+        brake_time: how long (s) joint 1 is braked after a failed plan before retrying.
+        seed: seed of the planner's multi-starts (reset with every episode).
+    """
+
+    def __init__(
+        self,
+        params: ArmParameters | None = None,
+        dt: float = 0.01,
+        torque_limit: float = 5.0,
+        period: float = 1.0,
+        eta: float = 0.0,
+        *,
+        substeps: int = 4,
+        speed_scale: float = 10.0,
+        identify: bool = True,
+        library: bool | SolutionLibrary | None = True,
+        planner_config: PlannerConfig | None = None,
+        tracking: TrackingWeights | None = None,
+        hold_position_tolerance: float = 2e-5,
+        hold_speed_tolerance: float = 2e-4,
+        brake_time: float = 0.3,
+        seed: int = 0,
+    ) -> None:
+        super().__init__(dt, torque_limit, speed_scale)
+        if params is not None and not isinstance(params, ArmParameters):
+            raise ValueError(f"params must be an ArmParameters, got {type(params).__name__}")
+        if not (isinstance(period, (int, float)) and math.isfinite(period) and period > 0):
+            raise ValueError(f"period must be a finite number > 0 s, got {period!r}")
+        if period < dt:
+            raise ValueError(f"period must be >= dt = {dt} s, got {period!r}")
+        if not (isinstance(eta, (int, float)) and math.isfinite(eta) and 0.0 <= eta < 1.0):
+            raise ValueError(f"eta must lie in [0, 1), got {eta!r}")
+        if isinstance(substeps, bool) or not isinstance(substeps, int) or not 1 <= substeps <= 1000:
+            raise ValueError(f"substeps must be an integer in [1, 1000], got {substeps!r}")
+        for name, value in (
+            ("hold_position_tolerance", hold_position_tolerance),
+            ("hold_speed_tolerance", hold_speed_tolerance),
+            ("brake_time", brake_time),
+        ):
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+        self.params = params or ArmParameters()
+        self.period, self.eta = float(period), float(eta)
+        self.identify = bool(identify)
+        self.hold_position_tolerance = float(hold_position_tolerance)
+        self.hold_speed_tolerance = float(hold_speed_tolerance)
+        self.brake_steps = max(1, round(brake_time / dt))
+        self.tracking = tracking or TrackingWeights()
+        self.seed = int(seed)
+        cfg = planner_config or PlannerConfig(substeps=substeps)
+        if library is True:
+            library = default_library(round(self.params.H, 6), cfg.n_basis, cfg.coarse_steps)
+        elif library is False:
+            library = None
+        self.planner = CyclePlanner(self.params, dt, torque_limit, period, eta, cfg, library, seed)
+        self.estimator = HEstimator(self.params.H)
+        self.reset()
+
+    @classmethod
+    def from_env(cls, env: Any, **overrides: Any) -> SteeringExpert:
+        """Build from the env's nominal parameters, ``dt``, torque limit and speed scale."""
+        base = env.unwrapped
+        kwargs: dict[str, Any] = {
+            "params": base.params,
+            "dt": base.dt,
+            "torque_limit": base.torque_limit,
+            "speed_scale": base.speed_scale,
+        }
+        kwargs.update(overrides)
+        return cls(**kwargs)
+
+    @property
+    def H_estimate(self) -> float:
+        """The ``H`` the next plan will use (the nominal one when identification is off)."""
+        return self.estimator.estimate if self.identify else self.params.H
+
+    def reset(self) -> None:
+        super().reset()
+        self.planner.rng = np.random.default_rng(self.seed)
+        if hasattr(self, "estimator"):
+            self.estimator.reset()
+        self._plan: CyclePlan | None = None
+        self._gains = np.zeros((0, 4))
+        self._k = 0
+        self._cycle_states: list[FloatArray] = []
+        self._brake_left = 0
+        self._last_start_error = math.inf
+        self._stop_correcting = False
+        self.diagnostics = {
+            "mode": "idle",
+            "cycles": [],
+            "clipped_steps": 0,
+            "planner_failures": 0,
+            "last_fault": "",
+            "H_estimate": self.params.H,
+        }
+
+    # ----------------------------------------------------------------------------------
+
+    def compute_torque(self, state: FloatArray, target: FloatArray) -> float:
+        try:
+            torque = self._torque(state, target)
+        except Exception as exc:  # never raise mid-episode: brake and report instead
+            self.diagnostics["last_fault"] = f"{type(exc).__name__}: {exc}"
+            self._plan, self._brake_left = None, self.brake_steps
+            torque = self._brake(state)
+        return self._limit(torque)
+
+    def _torque(self, state: FloatArray, target: FloatArray) -> float:
+        if self._plan is not None and self._k < self._plan.torques.size:
+            return self._track(state)
+        if self._plan is not None:
+            self._finish_cycle(state, target)
+        if self._brake_left > 0:
+            self._brake_left -= 1
+            self.diagnostics["mode"] = "brake"
+            return self._brake(state)
+        if self._should_hold(state, target):
+            self.diagnostics["mode"] = "hold"
+            return 0.0
+        return self._start_cycle(state, target)
+
+    def _should_hold(self, state: FloatArray, target: FloatArray) -> bool:
+        e = np.abs(joint_errors(state, target))
+        speed = np.abs(state[2:])
+        if np.all(e <= self.hold_position_tolerance) and np.all(speed <= self.hold_speed_tolerance):
+            return True
+        # Inside the success tolerance, a correction cycle that failed to improve is not repeated:
+        # each cycle is a large maneuver, and a model error makes it land no closer.
+        return self._stop_correcting and bool(np.all(e <= POS_TOL) and np.all(speed <= VEL_TOL))
+
+    def _start_cycle(self, state: FloatArray, target: FloatArray) -> float:
+        H = self.H_estimate
+        plan = self.planner.plan(state, target, H=H)
+        record = {
+            "start_time": self.step_count * self.dt,
+            "start_error": float(np.max(np.abs(joint_errors(state, target)))),
+            "start_speed": float(np.max(np.abs(state[2:]))),
+            "success": plan.success,
+            "reason": plan.reason,
+            "period": plan.period,
+            "solve_time": plan.solve_time,
+            "candidates": plan.candidates,
+            "iterations": plan.iterations,
+            "peak_planned_torque": plan.peak_torque,
+            "H_used": H,
+            "via": plan.via,
+        }
+        self.diagnostics["cycles"].append(record)
+        if not plan.success:
+            self.diagnostics["planner_failures"] += 1
+            self.diagnostics["last_fault"] = (
+                f"planner failed ({plan.reason}): braking, retry in {self.brake_steps} steps"
+            )
+            self._brake_left = self.brake_steps - 1
+            self.diagnostics["mode"] = "brake"
+            return self._brake(state)
+        model = self.params if H == self.params.H else with_H(self.params, H)
+        self._gains = tvlqr_gains(
+            model, plan.states, plan.torques, self.dt, self.planner.config.substeps, self.tracking
+        )
+        self._plan, self._k, self._cycle_states = plan, 0, []
+        self._cycle_start_error = record["start_error"]
+        self.diagnostics["mode"] = "steer"
+        return self._track(state)
+
+    def _track(self, state: FloatArray) -> float:
+        plan, k = self._plan, self._k
+        assert plan is not None
+        self._cycle_states.append(np.array(state, dtype=np.float64))
+        self._k += 1
+        return float(plan.torques[k] - self._gains[k] @ state_deviation(state, plan.states[k]))
+
+    def _finish_cycle(self, state: FloatArray, target: FloatArray) -> None:
+        plan = self._plan
+        assert plan is not None
+        self._cycle_states.append(np.array(state, dtype=np.float64))
+        measured = np.asarray(self._cycle_states)
+        end_error = float(np.max(np.abs(joint_errors(state, target))))
+        record = self.diagnostics["cycles"][-1]
+        record["end_error"] = end_error
+        record["end_speed"] = float(np.max(np.abs(state[2:])))
+        record["end_deviation"] = float(np.max(np.abs(state_deviation(state, plan.states[-1]))))
+        if self.identify:
+            self.estimator.update(measured, self.dt)
+            if self.estimator.last_fault:
+                self.diagnostics["last_fault"] = self.estimator.last_fault
+                self.estimator.last_fault = ""
+        self.diagnostics["H_estimate"] = self.H_estimate
+        if not plan.via:
+            self._stop_correcting = end_error >= self._cycle_start_error
+        self._plan, self._cycle_states = None, []
+
+    def _brake(self, state: FloatArray) -> float:
+        """Bring joint 1 to rest; the passive joint coasts. Computed torque on the nominal model."""
+        ddq1 = -state[2] / max(4.0 * self.dt, 0.05)
+        return float(torque_for_acceleration(self.params, np.asarray(state, dtype=np.float64), ddq1))
+
+    def _limit(self, torque: float) -> float:
+        if not math.isfinite(torque):
+            self.diagnostics["last_fault"] = "non-finite torque: holding still"
+            return 0.0
+        if abs(torque) > self.torque_limit:
+            self.diagnostics["clipped_steps"] += 1
+            self.diagnostics["max_requested_torque"] = max(
+                abs(torque), self.diagnostics.get("max_requested_torque", 0.0)
+            )
+            return math.copysign(self.torque_limit, torque)
+        return torque
