@@ -24,7 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from underactuated2r.control.base import Controller
-from underactuated2r.control.identification import HEstimator
+from underactuated2r.control.identification import HEstimator, InertiaEstimator
 from underactuated2r.control.planner import (
     CyclePlan,
     CyclePlanner,
@@ -32,6 +32,7 @@ from underactuated2r.control.planner import (
     SolutionLibrary,
     default_library,
     with_H,
+    with_inertias,
 )
 from underactuated2r.control.tracking import TrackingWeights, state_deviation, tvlqr_gains
 from underactuated2r.metrics import POS_TOL, VEL_TOL, joint_errors
@@ -62,6 +63,9 @@ class SteeringExpert(Controller):
         hold_position_tolerance, hold_speed_tolerance: inside these (rad, rad/s) the
             expert holds still instead of starting another cycle.
         brake_time: how long (s) joint 1 is braked after a failed plan before retrying.
+        horizon_steps: episode length in control steps, if known (``from_env`` reads the
+            env's time limit). Inside the success tolerance, no cycle is started that
+            could not end before the episode does.
         seed: seed of the planner's multi-starts (reset with every episode).
     """
 
@@ -82,6 +86,7 @@ class SteeringExpert(Controller):
         hold_position_tolerance: float = 2e-5,
         hold_speed_tolerance: float = 2e-4,
         brake_time: float = 0.3,
+        horizon_steps: int | None = None,
         seed: int = 0,
     ) -> None:
         super().__init__(dt, torque_limit, speed_scale)
@@ -110,6 +115,7 @@ class SteeringExpert(Controller):
         self.brake_steps = max(1, round(brake_time / dt))
         self.tracking = tracking or TrackingWeights()
         self.seed = int(seed)
+        self.horizon_steps = None if horizon_steps is None else int(horizon_steps)
         cfg = planner_config or PlannerConfig(substeps=substeps)
         if library is True:
             library = default_library(round(self.params.H, 6), cfg.n_basis, cfg.coarse_steps)
@@ -117,6 +123,8 @@ class SteeringExpert(Controller):
             library = None
         self.planner = CyclePlanner(self.params, dt, torque_limit, period, eta, cfg, library, seed)
         self.estimator = HEstimator(self.params.H)
+        coefficients = self.params.coefficients()
+        self.inertia_estimator = InertiaEstimator(coefficients[0], coefficients[2])
         self.reset()
 
     @classmethod
@@ -129,6 +137,9 @@ class SteeringExpert(Controller):
             "torque_limit": base.torque_limit,
             "speed_scale": base.speed_scale,
         }
+        spec = getattr(env, "spec", None)
+        if spec is not None and spec.max_episode_steps:
+            kwargs["horizon_steps"] = int(spec.max_episode_steps)
         kwargs.update(overrides)
         return cls(**kwargs)
 
@@ -142,6 +153,9 @@ class SteeringExpert(Controller):
         self.planner.rng = np.random.default_rng(self.seed)
         if hasattr(self, "estimator"):
             self.estimator.reset()
+            self.inertia_estimator.reset()
+        self._cycle_torques: list[float] = []
+        self._recording = False
         self._plan: CyclePlan | None = None
         self._gains = np.zeros((0, 4))
         self._k = 0
@@ -160,14 +174,28 @@ class SteeringExpert(Controller):
 
     # ----------------------------------------------------------------------------------
 
+    def model(self) -> ArmParameters:
+        """The model the next plan uses: nominal, or with the identified ``H`` (and inertias)."""
+        if not self.identify:
+            return self.params
+        H = self.estimator.estimate
+        inertias = self.inertia_estimator.estimate
+        if inertias is not None:
+            return with_inertias(self.params, H, float(inertias[0]), float(inertias[1]))
+        return self.params if H == self.params.H else with_H(self.params, H)
+
     def compute_torque(self, state: FloatArray, target: FloatArray) -> float:
+        self._recording = False
         try:
             torque = self._torque(state, target)
         except Exception as exc:  # never raise mid-episode: brake and report instead
             self.diagnostics["last_fault"] = f"{type(exc).__name__}: {exc}"
-            self._plan, self._brake_left = None, self.brake_steps
+            self._plan, self._brake_left, self._recording = None, self.brake_steps, False
             torque = self._brake(state)
-        return self._limit(torque)
+        torque = self._limit(torque)
+        if self._recording:
+            self._cycle_torques.append(torque)
+        return torque
 
     def _torque(self, state: FloatArray, target: FloatArray) -> float:
         if self._plan is not None and self._k < self._plan.torques.size:
@@ -180,7 +208,8 @@ class SteeringExpert(Controller):
             return self._brake(state)
         if self._should_hold(state, target):
             self.diagnostics["mode"] = "hold"
-            return 0.0
+            # Damp joint 1 only: the passive joint's residual speed can only be removed by a maneuver.
+            return float(torque_for_acceleration(self.model(), state, -5.0 * state[2]))
         return self._start_cycle(state, target)
 
     def _should_hold(self, state: FloatArray, target: FloatArray) -> bool:
@@ -190,11 +219,18 @@ class SteeringExpert(Controller):
             return True
         # Inside the success tolerance, a correction cycle that failed to improve is not repeated:
         # each cycle is a large maneuver, and a model error makes it land no closer.
-        return self._stop_correcting and bool(np.all(e <= POS_TOL) and np.all(speed <= VEL_TOL))
+        if not (np.all(e <= POS_TOL) and np.all(speed <= VEL_TOL)):
+            return False
+        if self.horizon_steps is not None:
+            cycle_steps = round(self.planner.period / self.dt)
+            if self.step_count + cycle_steps > self.horizon_steps:
+                return True
+        return self._stop_correcting
 
     def _start_cycle(self, state: FloatArray, target: FloatArray) -> float:
         H = self.H_estimate
-        plan = self.planner.plan(state, target, H=H)
+        model = self.model()
+        plan = self.planner.plan(state, target, model=model)
         record = {
             "start_time": self.step_count * self.dt,
             "start_error": float(np.max(np.abs(joint_errors(state, target)))),
@@ -218,11 +254,10 @@ class SteeringExpert(Controller):
             self._brake_left = self.brake_steps - 1
             self.diagnostics["mode"] = "brake"
             return self._brake(state)
-        model = self.params if H == self.params.H else with_H(self.params, H)
         self._gains = tvlqr_gains(
             model, plan.states, plan.torques, self.dt, self.planner.config.substeps, self.tracking
         )
-        self._plan, self._k, self._cycle_states = plan, 0, []
+        self._plan, self._k, self._cycle_states, self._cycle_torques = plan, 0, [], []
         self._cycle_start_error = record["start_error"]
         self.diagnostics["mode"] = "steer"
         return self._track(state)
@@ -231,6 +266,7 @@ class SteeringExpert(Controller):
         plan, k = self._plan, self._k
         assert plan is not None
         self._cycle_states.append(np.array(state, dtype=np.float64))
+        self._recording = True
         self._k += 1
         return float(plan.torques[k] - self._gains[k] @ state_deviation(state, plan.states[k]))
 
@@ -245,13 +281,19 @@ class SteeringExpert(Controller):
         record["end_speed"] = float(np.max(np.abs(state[2:])))
         record["end_deviation"] = float(np.max(np.abs(state_deviation(state, plan.states[-1]))))
         if self.identify:
-            self.estimator.update(measured, self.dt)
-            if self.estimator.last_fault:
-                self.diagnostics["last_fault"] = self.estimator.last_fault
-                self.estimator.last_fault = ""
+            if measured.shape == plan.states.shape:
+                self.estimator.update(measured, self.dt, plan.states, record["H_used"])
+            else:
+                self.estimator.update(measured, self.dt)
+            if len(self._cycle_torques) == measured.shape[0] - 1:
+                self.inertia_estimator.update(measured, self._cycle_torques, self.dt, self.estimator.estimate)
+            for estimator in (self.estimator, self.inertia_estimator):
+                if estimator.last_fault:
+                    self.diagnostics["last_fault"] = estimator.last_fault
+                    estimator.last_fault = ""
         self.diagnostics["H_estimate"] = self.H_estimate
         if not plan.via:
-            self._stop_correcting = end_error >= self._cycle_start_error
+            self._stop_correcting = end_error >= 0.5 * self._cycle_start_error
         self._plan, self._cycle_states = None, []
 
     def _brake(self, state: FloatArray) -> float:

@@ -59,26 +59,100 @@ class HEstimator:
         self.cycles = 0
         self.last_fault = ""
 
-    def update(self, states: ArrayLike, dt: float) -> float:
-        """Add one cycle's measured states (n, 4) sampled every ``dt``; returns the current estimate."""
+    def update(
+        self,
+        states: ArrayLike,
+        dt: float,
+        reference_states: ArrayLike | None = None,
+        reference_H: float | None = None,
+    ) -> float:
+        """Add one cycle's measured states (n, 4) sampled every ``dt``; returns the current estimate.
+
+        With ``reference_states``, the planned trajectory of the same cycle on a model whose
+        ``H`` is ``reference_H``, the quadrature bias of the fit is measured on the plan and
+        removed: at 100 Hz the integrand is sharp enough that Simpson's rule alone leaves a
+        bias of a few 1e-4, which is the whole error budget when the model is right.
+        """
         try:
             y, g = integral_regressors(states, dt)
-        except ValueError as exc:
-            self.last_fault = str(exc)
+            bias = 0.0
+            if reference_states is not None and reference_H is not None:
+                yr, gr = integral_regressors(reference_states, dt)
+                bias = -float(gr @ yr) / float(gr @ gr) - reference_H
+        except (ValueError, ZeroDivisionError) as exc:
+            self.last_fault = f"H identification skipped: {exc}"
             return self.estimate
         gg, gy = float(g @ g), float(g @ y)
-        if not (math.isfinite(gg) and math.isfinite(gy)) or gg < self.min_excitation:
+        if not (math.isfinite(gg) and math.isfinite(gy) and math.isfinite(bias)) or gg < self.min_excitation:
             self.last_fault = "cycle not exciting enough to identify H"
             return self.estimate
-        cycle_fit = -gy / gg
+        cycle_fit = -gy / gg - bias
         low, high = self.bounds[0] * self.nominal, self.bounds[1] * self.nominal
         if not low <= cycle_fit <= high:
             # A fit this far off means the data are not what the model assumes: distrust it all.
             self.last_fault = f"H fit {cycle_fit:.4g} outside [{low:.4g}, {high:.4g}]: back to nominal"
             self.reset()
             return self.estimate
+        # Cycles are weighted by their excitation, as in one least-squares fit over all of them.
         self._gg += gg
-        self._gy += gy
+        self._gy += gg * cycle_fit
         self.cycles += 1
-        self.estimate = -self._gy / self._gg
+        self.estimate = self._gy / self._gg
         return self.estimate
+
+
+def momentum_regressors(states: ArrayLike, torques: ArrayLike, dt: float, H: float) -> tuple[FloatArray, FloatArray]:
+    """Rows of the base angular-momentum balance ``L(t) - L(0) = int_0^t tau dt`` in the unknowns ``(a, d)``.
+
+    With no gravity and no friction ``dL/dt = tau`` exactly, where
+    ``L = m11 dtheta1 + m12 dtheta2 = a dtheta1 + d dtheta2 + b cos(theta2) (2 dtheta1 + dtheta2)``
+    and ``b = H d``. The torque is held over each step, so the right side is an exact sum:
+    no quadrature error at all. Returns ``Phi`` (n, 2) and ``y`` (n,).
+    """
+    x = np.asarray(states, dtype=np.float64)
+    tau = np.asarray(torques, dtype=np.float64).reshape(-1)
+    if x.ndim != 2 or x.shape[1] != 4 or tau.shape[0] != x.shape[0] - 1:
+        raise ValueError(f"states (n + 1, 4) and torques (n,) must match, got {x.shape} and {tau.shape}")
+    coupling = np.cos(x[:, 1]) * (2.0 * x[:, 2] + x[:, 3])
+    phi = np.stack([x[:, 2] - x[0, 2], (x[:, 3] - x[0, 3]) + H * (coupling - coupling[0])], axis=1)
+    y = np.concatenate([[0.0], np.cumsum(tau) * dt])
+    return phi, y
+
+
+class InertiaEstimator:
+    """Accumulating least squares for the torque-side constants ``a`` and ``d`` of the model (``b = H d``).
+
+    The planned motion needs only ``H``, but the computed-torque feedforward needs the
+    inertias too; with them wrong, TVLQR has to absorb a torque error of a few percent on
+    every maneuver, which leaves a residual of a few 1e-4 rad per cycle.
+    """
+
+    def __init__(self, nominal_a: float, nominal_d: float, bounds: tuple[float, float] = (0.5, 2.0)) -> None:
+        self.nominal = np.array([nominal_a, nominal_d], dtype=np.float64)
+        self.bounds = bounds
+        self.reset()
+
+    def reset(self) -> None:
+        self._gram = np.zeros((2, 2))
+        self._rhs = np.zeros(2)
+        self.estimate: FloatArray | None = None
+        self.last_fault = ""
+
+    def update(self, states: ArrayLike, torques: ArrayLike, dt: float, H: float) -> FloatArray | None:
+        try:
+            phi, y = momentum_regressors(states, torques, dt, H)
+        except ValueError as exc:
+            self.last_fault = f"inertia identification skipped: {exc}"
+            return self.estimate
+        gram, rhs = self._gram + phi.T @ phi, self._rhs + phi.T @ y
+        if not (np.all(np.isfinite(gram)) and np.all(np.isfinite(rhs))) or np.linalg.eigvalsh(gram)[0] < 1e-3:
+            self.last_fault = "cycle not exciting enough to identify the inertias"
+            return self.estimate
+        fit = np.linalg.solve(gram, rhs)
+        ratio = fit / self.nominal
+        if np.any(ratio < self.bounds[0]) or np.any(ratio > self.bounds[1]):
+            self.last_fault = f"inertia fit {fit} implausible: back to nominal"
+            self.reset()
+            return None
+        self._gram, self._rhs, self.estimate = gram, rhs, fit
+        return fit

@@ -402,11 +402,16 @@ class CyclePlanner:
         target: FloatArray,
         H: float | None = None,
         previous: FloatArray | None = None,
+        model: ArmParameters | None = None,
     ) -> CyclePlan:
-        """Solve one cycle from ``state`` (4,) towards ``target`` (2,). Never raises on a hard problem."""
+        """Solve one cycle from ``state`` (4,) towards ``target`` (2,). Never raises on a hard problem.
+
+        ``H`` overrides the model's passive-joint constant; ``model`` replaces the model.
+        """
         started = time.perf_counter()
         x0 = np.asarray(state, dtype=np.float64).reshape(4)
-        model = self.params if H is None or H == self.params.H else with_H(self.params, H)
+        if model is None:
+            model = self.params if H is None or H == self.params.H else with_H(self.params, H)
         goal = self.goal(x0, np.asarray(target, dtype=np.float64))
         plan = self._solve(model, x0, goal, previous)
         if not plan.success:
@@ -541,3 +546,21 @@ def default_library(H: float = 1.5, n_basis: int = 8, coarse_steps: int = 60) ->
     except OSError:
         pass  # caching is an optimisation only
     return library
+
+
+def with_inertias(params: ArmParameters, H: float, a: float, d: float) -> ArmParameters:
+    """A model whose packed constants are ``a``, ``b = H d`` and ``d``, keeping ``m1, lc1, I1, lc2``.
+
+    ``m2 l1^2 = a - I1 - m1 lc1^2 - d`` and ``m2 l1 = b / lc2`` fix ``l1`` and ``m2``, then
+    ``I2 = d - m2 lc2^2``. Falls back to :func:`with_H` when no valid arm has these constants.
+    """
+    b = H * d
+    s = a - params.I1 - params.m1 * params.lc1**2 - d
+    if not (s > 0 and b > 0):
+        return with_H(params, H)
+    l1 = s * params.lc2 / b
+    m2 = b / (params.lc2 * l1)
+    try:
+        return params.replace(l1=l1, m2=m2, I2=d - m2 * params.lc2**2)
+    except ValueError:
+        return with_H(params, H)
