@@ -90,8 +90,8 @@ class HEstimator:
         low, high = self.bounds[0] * self.nominal, self.bounds[1] * self.nominal
         if not low <= cycle_fit <= high:
             # A fit this far off means the data are not what the model assumes: distrust it all.
-            self.last_fault = f"H fit {cycle_fit:.4g} outside [{low:.4g}, {high:.4g}]: back to nominal"
             self.reset()
+            self.last_fault = f"H fit {cycle_fit:.4g} outside [{low:.4g}, {high:.4g}]: back to nominal"
             return self.estimate
         # Cycles are weighted by their excitation, as in one least-squares fit over all of them.
         self._gg += gg
@@ -151,8 +151,8 @@ class InertiaEstimator:
         fit = np.linalg.solve(gram, rhs)
         ratio = fit / self.nominal
         if np.any(ratio < self.bounds[0]) or np.any(ratio > self.bounds[1]):
-            self.last_fault = f"inertia fit {fit} implausible: back to nominal"
             self.reset()
+            self.last_fault = f"inertia fit {fit} implausible: back to nominal"
             return None
         self._gram, self._rhs, self.estimate = gram, rhs, fit
         return fit

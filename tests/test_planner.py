@@ -1,0 +1,119 @@
+"""Planner, tracking and identification of the reference expert: exact-model checks."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from underactuated2r.control.identification import HEstimator, InertiaEstimator, integral_regressors
+from underactuated2r.control.planner import (
+    CyclePlanner,
+    PlannerConfig,
+    basis_matrix,
+    default_library,
+    paper_family_coefficients,
+    with_inertias,
+)
+from underactuated2r.model import ArmParameters, integrate_acceleration_polynomial, rollout_acceleration_polynomial_zoh
+
+PARAMS = ArmParameters()
+
+
+@pytest.fixture(scope="module")
+def planner() -> CyclePlanner:
+    return CyclePlanner(PARAMS, 0.01, 5.0, library=default_library(PARAMS.H))
+
+
+def test_basis_keeps_paper_boundary_conditions() -> None:
+    m = basis_matrix(8)
+    s = np.linspace(0.0, 1.0, 11)
+    values = np.polynomial.polynomial.polyval(s, m.T)
+    assert np.allclose(values[:, 0], 0.0) and np.allclose(values[:, -1], 0.0)
+    assert np.linalg.matrix_rank(m) == 8
+    # The paper's Eq. (33) has u(0) = u(1) = 0 and zero mean.
+    c = paper_family_coefficients(1.0, -2.0, 3.0)
+    assert abs(np.polynomial.polynomial.polyval(1.0, c)) < 1e-12
+    assert abs(np.polynomial.polynomial.polyval(1.0, np.polynomial.polynomial.polyint(c))) < 1e-12
+
+
+def test_one_cycle_rest_to_rest_on_exact_model(planner: CyclePlanner) -> None:
+    x0 = np.array([0.0, 1.1, 0.0, 0.0])
+    plan = planner.plan(x0, np.array([0.5, 0.8]))
+    assert plan.success, plan.reason
+    assert plan.peak_torque <= 0.9 * 5.0 + 1e-9
+    # Re-execute the plan independently, at the env's own integration (8 substeps).
+    coeffs = plan.coefficients @ basis_matrix(8) / plan.period**2
+    states, _ = rollout_acceleration_polynomial_zoh(PARAMS, x0, coeffs, plan.period, 0.01, 8)
+    end = states[-1]
+    assert np.max(np.abs(end[:2] - [0.5, 0.8])) < 1e-6
+    assert np.max(np.abs(end[2:])) < 1e-5
+    # The continuous flow with the same acceleration lands within the ZOH discretisation error.
+    cont = integrate_acceleration_polynomial(PARAMS, x0, coeffs, plan.period, 2000)
+    assert np.max(np.abs(cont[:2] - [0.5, 0.8])) < 0.05
+
+
+def test_residual_start_speed_is_removed(planner: CyclePlanner) -> None:
+    x0 = np.array([0.5, 0.8, 0.02, -0.03])
+    plan = planner.plan(x0, np.array([0.5, 0.8]))
+    assert plan.success, plan.reason
+    assert np.max(np.abs(plan.states[-1] - [0.5, 0.8, 0.0, 0.0])) < 1e-6
+
+
+def test_eta_contracts_errors() -> None:
+    pl = CyclePlanner(PARAMS, 0.01, 5.0, eta=0.5, library=default_library(PARAMS.H))
+    x0 = np.array([0.0, 0.5, 0.0, 0.0])
+    plan = pl.plan(x0, np.array([0.5, 0.8]))
+    assert plan.success
+    assert np.allclose(plan.states[-1, :2], [0.25, 0.65], atol=1e-6)
+
+
+def test_period_is_stretched_under_a_small_torque_limit() -> None:
+    pl = CyclePlanner(PARAMS, 0.01, 1.0, library=default_library(PARAMS.H))
+    plan = pl.plan(np.array([0.0, 1.1, 0.0, 0.0]), np.array([0.5, 0.8]))
+    assert plan.success and plan.period > 1.0
+    assert plan.peak_torque <= 0.9 + 1e-9
+
+
+def test_solver_failure_is_reported_not_raised() -> None:
+    cfg = PlannerConfig(max_iterations=1, n_random=2)
+    pl = CyclePlanner(PARAMS, 0.01, 5.0, config=cfg, library=None)
+    plan = pl.plan(np.array([0.0, 0.5, 0.0, 0.0]), np.array([1.0, 1.3]))
+    assert not plan.success and plan.reason
+    assert np.all(np.isnan(plan.coefficients))
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "field"), [({"period": 0.0}, "period"), ({"eta": 1.0}, "eta"), ({"eta": -0.1}, "eta")]
+)
+def test_bad_planner_arguments(kwargs: dict[str, float], field: str) -> None:
+    with pytest.raises(ValueError, match=field):
+        CyclePlanner(PARAMS, 0.01, 5.0, **kwargs)
+
+
+def _one_cycle(plant: ArmParameters) -> tuple[np.ndarray, np.ndarray]:
+    pl = CyclePlanner(PARAMS, 0.01, 5.0, library=default_library(PARAMS.H))
+    x0 = np.array([0.0, 0.5, 0.0, 0.0])
+    plan = pl.plan(x0, np.array([0.5, 0.8]))
+    coeffs = plan.coefficients @ basis_matrix(8) / plan.period**2
+    return rollout_acceleration_polynomial_zoh(plant, x0, coeffs, plan.period, 0.01, 8)
+
+
+def test_H_identification_from_one_noiseless_cycle() -> None:
+    plant = PARAMS.scaled(m2=1.08, l1=0.93, lc2=1.05, I2=0.95)
+    states, torques = _one_cycle(plant)
+    y, g = integral_regressors(states, 0.01)
+    assert np.allclose(y, -plant.H * g, atol=0.05 * np.max(np.abs(y)))
+    est = HEstimator(PARAMS.H)
+    assert abs(est.update(states, 0.01) / plant.H - 1.0) < 0.01
+    inertia = InertiaEstimator(*PARAMS.coefficients()[[0, 2]])
+    fit = inertia.update(states, torques, 0.01, plant.H)
+    assert fit is not None and np.allclose(fit, plant.coefficients()[[0, 2]], rtol=0.01)
+    model = with_inertias(PARAMS, plant.H, *fit)
+    assert np.allclose(model.coefficients()[:3], plant.coefficients()[:3], rtol=0.01)
+
+
+def test_H_estimator_rejects_nonsense() -> None:
+    est = HEstimator(PARAMS.H)
+    states, _ = _one_cycle(PARAMS.scaled(l1=4.0, lc2=1.0))  # H four times nominal: outside the clamp
+    est.update(states, 0.01)
+    assert est.estimate == PARAMS.H and "nominal" in est.last_fault
