@@ -32,8 +32,18 @@ def __getattr__(name: str) -> type:
     raise AttributeError(f"module 'underactuated2r' has no attribute {name!r}")
 
 
+GOAL_ENV_ID = "Underactuated2RGoal-v0"
+if GOAL_ENV_ID not in registry:
+    register(
+        id=GOAL_ENV_ID,
+        entry_point="underactuated2r.envs.underactuated2r:Underactuated2REnv",
+        max_episode_steps=MAX_EPISODE_STEPS,
+        kwargs={"goal_conditioned": True},
+    )
+
 __all__ = [
     "ENV_ID",
+    "GOAL_ENV_ID",
     "MAX_EPISODE_STEPS",
     "ArmParameters",
     "SteeringExpert",

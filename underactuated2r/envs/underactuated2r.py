@@ -64,6 +64,12 @@ class Underactuated2REnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     Only the observation saturates; the simulated speeds never do. The raw state is in
     ``info["state"]``.
 
+    With ``goal_conditioned=True`` the observation is a ``Dict`` in the gymnasium-robotics
+    convention: ``observation`` and ``achieved_goal`` are entries 0-5 above, and
+    ``desired_goal`` is the target's cos/sin with zero speeds. The reward then comes
+    from ``compute_reward(achieved_goal, desired_goal, info)`` (vectorised, the reward
+    below without its torque term), as ``HerReplayBuffer`` needs.
+
     ## Rewards
 
     Dense, per step: ``-(position_weight * (e1^2 + e2^2) + velocity_weight *
@@ -110,6 +116,7 @@ class Underactuated2REnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     * ``pos_tol`` (0.01 rad), ``vel_tol`` (0.05 rad/s): success tolerance;
     * ``terminate_on_success`` (False);
     * ``speed_scale`` (10 rad/s), ``max_speed`` (100 rad/s): observation scaling;
+    * ``goal_conditioned`` (False): the Dict observation for HER (``Underactuated2RGoal-v0``);
     * ``render_mode``: None, ``"rgb_array"`` or ``"human"`` (needs pygame).
 
     ## Version History
@@ -139,6 +146,7 @@ class Underactuated2REnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         terminate_on_success: bool = False,
         speed_scale: float = 10.0,
         max_speed: float = 100.0,
+        goal_conditioned: bool = False,
         **physical_parameters: float,
     ) -> None:
         unknown = set(physical_parameters) - set(_PARAMETER_NAMES)
@@ -177,7 +185,14 @@ class Underactuated2REnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self.action_space = UniformBox(-1.0, 1.0, (1,), np.float32)
         obs_speed = self.max_speed / self.speed_scale
         high = np.array([1, 1, 1, 1, obs_speed, obs_speed, 1, 1, 1, 1, 1, 1], dtype=np.float32)
-        self.observation_space = spaces.Box(-high, high, dtype=np.float32)
+        self.goal_conditioned = bool(goal_conditioned)
+        if self.goal_conditioned:
+            goal_box = spaces.Box(-high[:6], high[:6], dtype=np.float32)
+            self.observation_space = spaces.Dict(
+                {"observation": goal_box, "achieved_goal": goal_box, "desired_goal": goal_box}
+            )
+        else:
+            self.observation_space = spaces.Box(-high, high, dtype=np.float32)
 
         self._coefficients = self.params.coefficients()
         self._state = np.zeros(4)
@@ -202,7 +217,7 @@ class Underactuated2REnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         obs, info = self._observe(False)
         if self.render_mode == "human":
             self.render()
-        return obs, info
+        return (self._goal_observation(obs) if self.goal_conditioned else obs), info
 
     def step(self, action: Any) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
         a = _action_value(action)
@@ -219,7 +234,11 @@ class Underactuated2REnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._last_torque = torque
         obs, info = self._observe(clipped)
         success = info["is_success"]
-        reward = self.reward(info["error"][0], info["error"][1], self._state[2], self._state[3], a, success)
+        if self.goal_conditioned:
+            obs = self._goal_observation(obs)
+            reward = float(self.compute_reward(obs["achieved_goal"], obs["desired_goal"], info))
+        else:
+            reward = self.reward(info["error"][0], info["error"][1], self._state[2], self._state[3], a, success)
         terminated = self.terminate_on_success and success
         if self.render_mode == "human":
             self.render()
@@ -256,6 +275,27 @@ class Underactuated2REnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             + self.torque_weight * action * action
         )
         return -cost + self.success_bonus * success
+
+    def compute_reward(self, achieved_goal: Any, desired_goal: Any, info: Any) -> Any:
+        """Goal-conditioned reward (gymnasium-robotics convention), vectorised over leading axes.
+
+        Goals are ``[cos q1, sin q1, cos q2, sin q2, dq1 / speed_scale, dq2 / speed_scale]``;
+        the desired goal is at rest. The reward is the documented one without its torque
+        term, so that HER can relabel transitions from the goals alone.
+        """
+        a = np.asarray(achieved_goal, dtype=np.float64)
+        d = np.asarray(desired_goal, dtype=np.float64)
+        e1 = np.arctan2(d[..., 1] * a[..., 0] - d[..., 0] * a[..., 1], d[..., 0] * a[..., 0] + d[..., 1] * a[..., 1])
+        e2 = np.arctan2(d[..., 3] * a[..., 2] - d[..., 2] * a[..., 3], d[..., 2] * a[..., 2] + d[..., 3] * a[..., 3])
+        dq1 = (a[..., 4] - d[..., 4]) * self.speed_scale
+        dq2 = (a[..., 5] - d[..., 5]) * self.speed_scale
+        success = success_from_errors(e1, e2, dq1, dq2, self.pos_tol, self.vel_tol)
+        return self.reward(e1, e2, dq1, dq2, 0.0, success)
+
+    def _goal_observation(self, obs: NDArray[np.float32]) -> dict[str, NDArray[np.float32]]:
+        desired = np.zeros(6, dtype=np.float32)
+        desired[:4] = obs[6:10]
+        return {"observation": obs[:6].copy(), "achieved_goal": obs[:6].copy(), "desired_goal": desired}
 
     # ------------------------------------------------------------ accessors
     @property

@@ -1,0 +1,18 @@
+# rl-baselines3-zoo format, keyed by env id. Budget: 1e6 env steps (about 10-15 CPU-minutes here).
+Underactuated2R-v0:
+  n_envs: 8
+  n_timesteps: !!float 1e6
+  policy: 'MlpPolicy'
+  normalize: "{'norm_obs': True, 'norm_reward': True, 'gamma': 0.995}"
+  n_steps: 512
+  batch_size: 256
+  gae_lambda: 0.95
+  gamma: 0.995
+  n_epochs: 10
+  ent_coef: 0.0
+  learning_rate: !!float 3e-4
+  clip_range: 0.2
+  max_grad_norm: 0.5
+  use_sde: True
+  sde_sample_freq: 4
+  policy_kwargs: "dict(log_std_init=-1.0, ortho_init=False, activation_fn=nn.Tanh, net_arch=dict(pi=[256, 256], vf=[256, 256]))"

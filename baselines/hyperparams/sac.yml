@@ -1,0 +1,15 @@
+# rl-baselines3-zoo format, keyed by env id. Budget: 2e5 env steps (about 20-30 CPU-minutes here).
+Underactuated2R-v0:
+  n_timesteps: !!float 2e5
+  policy: 'MlpPolicy'
+  learning_rate: !!float 7.3e-4
+  buffer_size: 300000
+  batch_size: 256
+  ent_coef: 'auto'
+  gamma: 0.995
+  tau: 0.02
+  train_freq: 8
+  gradient_steps: 8
+  learning_starts: 10000
+  use_sde: True
+  policy_kwargs: "dict(log_std_init=-3, net_arch=[256, 256])"

@@ -1,0 +1,14 @@
+# rl-baselines3-zoo format, keyed by env id. Budget: 2e5 env steps (about 20 CPU-minutes here).
+Underactuated2R-v0:
+  n_timesteps: !!float 2e5
+  policy: 'MlpPolicy'
+  learning_rate: !!float 1e-3
+  buffer_size: 300000
+  batch_size: 256
+  gamma: 0.995
+  train_freq: 8
+  gradient_steps: 8
+  learning_starts: 10000
+  noise_type: 'normal'
+  noise_std: 0.1
+  policy_kwargs: "dict(net_arch=[400, 300])"

@@ -1,0 +1,245 @@
+"""Train one SB3 agent on Underactuated2R-v0 from an rl-baselines3-zoo hyperparameter file.
+
+    python baselines/train.py --algo sac --seed 0
+    python baselines/train.py --algo ppo --seed 1 --timesteps 200000 --n-envs 8 --env-kwargs '{"torque_limit": 5.0}'
+
+Reads ``baselines/hyperparams/<algo>.yml`` (the zoo's format, keyed by env id), trains
+with periodic evaluation on a development suite through the shared harness (seeds below
+10 000, disjoint from the evaluation suites), checkpoints the model, replay buffer and
+``VecNormalize`` statistics, and resumes from the latest checkpoint when run again with
+the same output folder. The final agent lands in ``baselines/models/<algo>/seed<k>/``:
+``model.zip``, ``vecnormalize.pkl`` (if normalised), ``config.yml`` (hyperparameters,
+env, budget: steps and wall time) and ``evaluations.csv`` (the learning curve).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import pickle
+import re
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+import yaml
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.noise import NormalActionNoise
+from stable_baselines3.common.utils import set_random_seed
+from stable_baselines3.common.vec_env import VecEnv, VecMonitor, VecNormalize
+
+import underactuated2r
+from underactuated2r.envs.sb3 import make_sb3_vec_env
+from underactuated2r.evaluation import evaluate_policy
+from underactuated2r.evaluation.agents import ALGORITHMS, SB3Agent, algorithm_class
+from underactuated2r.tasks import random_suite
+
+HERE = Path(__file__).resolve().parent
+#: Development suite for learning curves: seeds below the evaluation range (>= 10 000).
+DEV_SUITE_SEED = 1000
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--algo", required=True, choices=ALGORITHMS)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--timesteps", type=int, default=None, help="override n_timesteps of the YAML file")
+    parser.add_argument("--n-envs", type=int, default=None, help="override n_envs of the YAML file")
+    parser.add_argument("--env-kwargs", type=json.loads, default={}, help="JSON object of gym.make kwargs")
+    parser.add_argument("--conf-file", type=Path, default=None, help="default: baselines/hyperparams/<algo>.yml")
+    parser.add_argument("--output", type=Path, default=None, help="default: baselines/models/<algo>/seed<seed>")
+    parser.add_argument("--eval-freq", type=int, default=20_000, help="env steps between evaluations")
+    parser.add_argument("--eval-tasks", type=int, default=10, help="tasks of the development suite per evaluation")
+    parser.add_argument("--checkpoint-freq", type=int, default=50_000, help="env steps between checkpoints")
+    parser.add_argument("--tensorboard", type=Path, default=None, help="TensorBoard log folder")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--fresh", action="store_true", help="ignore existing checkpoints")
+    args = parser.parse_args(argv)
+    if args.timesteps is not None and args.timesteps < 1:
+        parser.error("--timesteps must be >= 1")
+    if args.n_envs is not None and args.n_envs < 1:
+        parser.error("--n-envs must be >= 1")
+    if not isinstance(args.env_kwargs, dict):
+        parser.error("--env-kwargs must be a JSON object")
+    return args
+
+
+def read_hyperparameters(conf_file: Path, env_id: str) -> dict[str, Any]:
+    """One entry of a zoo YAML file, with the zoo's string conventions turned into objects."""
+    table = yaml.safe_load(conf_file.read_text())
+    if env_id not in table:
+        raise ValueError(f"{conf_file} has no entry for {env_id}; it has {sorted(table)}")
+    hp = dict(table[env_id])
+    namespace = {"dict": dict, "nn": torch.nn}
+    for key in ("policy_kwargs", "replay_buffer_kwargs", "normalize"):
+        if isinstance(hp.get(key), str):
+            hp[key] = eval(hp[key], namespace)  # the zoo stores these as Python expressions
+    for key in ("learning_rate", "clip_range"):
+        match = re.fullmatch(r"lin_([0-9.e+-]+)", str(hp.get(key, "")))
+        if match:
+            start = float(match.group(1))
+            hp[key] = lambda progress, start=start: progress * start
+    if isinstance(hp.get("train_freq"), list):
+        hp["train_freq"] = tuple(hp["train_freq"])
+    return hp
+
+
+def make_env(env_id: str, n_envs: int, seed: int, env_kwargs: dict[str, Any]) -> VecEnv:
+    if env_id == underactuated2r.ENV_ID:
+        venv: VecEnv = make_sb3_vec_env(n_envs, seed=seed, **env_kwargs)  # the native batched env
+    else:
+        venv = make_vec_env(env_id, n_envs=n_envs, seed=seed, env_kwargs=env_kwargs)
+    return VecMonitor(venv)
+
+
+class HarnessEvalCallback(BaseCallback):
+    """Every ``eval_freq`` env steps, score the agent on the development suite with the shared metrics."""
+
+    def __init__(self, env_id: str, env_kwargs: dict[str, Any], eval_freq: int, n_tasks: int, log_path: Path) -> None:
+        super().__init__()
+        self.env_id, self.env_kwargs = env_id, env_kwargs
+        self.eval_freq, self.tasks = eval_freq, random_suite(n_tasks, seed=DEV_SUITE_SEED)
+        self.log_path = log_path
+        self._next = eval_freq
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps >= self._next:
+            self._next += self.eval_freq
+            self.evaluate()
+        return True
+
+    def evaluate(self) -> dict[str, float]:
+        normalizer = self.model.get_vec_normalize_env()
+        agent = SB3Agent(self.model, normalizer)
+        factory = lambda i, task: gym.make(self.env_id, **self.env_kwargs)  # noqa: E731
+        summary = evaluate_policy(agent, self.tasks, env_factory=factory).summary
+        row = {"timesteps": self.num_timesteps, "wall_time": time.time(), **summary}
+        new = not self.log_path.exists()
+        with self.log_path.open("a", newline="") as handle:
+            writer = csv.DictWriter(handle, fieldnames=list(row))
+            if new:
+                writer.writeheader()
+            writer.writerow(row)
+        self.logger.record("eval/success_rate", summary["success_rate"])
+        self.logger.record("eval/final_error_median", summary["final_error_median"])
+        return summary
+
+
+def latest_checkpoint(folder: Path) -> tuple[Path, int] | None:
+    found = []
+    for path in folder.glob("rl_model_*_steps.zip"):
+        match = re.search(r"rl_model_(\d+)_steps", path.name)
+        if match:
+            found.append((int(match.group(1)), path))
+    if not found:
+        return None
+    steps, path = max(found)
+    return path, steps
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    conf_file = args.conf_file or HERE / "hyperparams" / f"{args.algo}.yml"
+    env_id = underactuated2r.GOAL_ENV_ID if args.algo == "her" else underactuated2r.ENV_ID
+    hp = read_hyperparameters(conf_file, env_id)
+    total = int(args.timesteps or hp.pop("n_timesteps"))
+    hp.pop("n_timesteps", None)
+    n_envs = int(args.n_envs or hp.pop("n_envs", 1))
+    hp.pop("n_envs", None)
+    normalize = hp.pop("normalize", False)
+    env_kwargs = {**hp.pop("env_kwargs", {}), **args.env_kwargs}
+    noise_type, noise_std = hp.pop("noise_type", None), float(hp.pop("noise_std", 0.1))
+    if args.algo == "her":
+        from stable_baselines3 import HerReplayBuffer
+
+        hp["replay_buffer_class"] = HerReplayBuffer
+    output = args.output or HERE / "models" / args.algo / f"seed{args.seed}"
+    checkpoints = output / "checkpoints"
+    output.mkdir(parents=True, exist_ok=True)
+
+    set_random_seed(args.seed)
+    torch.set_num_threads(1)
+    venv = make_env(env_id, n_envs, args.seed, env_kwargs)
+    if normalize:
+        options = normalize if isinstance(normalize, dict) else {}
+        venv = VecNormalize(venv, **options)
+    if noise_type == "normal":
+        n_actions = venv.action_space.shape[0]
+        hp["action_noise"] = NormalActionNoise(np.zeros(n_actions), noise_std * np.ones(n_actions))
+
+    algo_class = algorithm_class(args.algo)
+    resume = None if args.fresh else latest_checkpoint(checkpoints)
+    if resume is not None:
+        path, done_steps = resume
+        print(f"resuming from {path} ({done_steps} steps)")
+        stats = path.with_name(f"rl_model_vecnormalize_{done_steps}_steps.pkl")
+        if normalize and stats.is_file():
+            venv = VecNormalize.load(str(stats), venv.venv)
+        model = algo_class.load(path, env=venv, device="cpu", tensorboard_log=args.tensorboard)
+        buffer = path.with_name(f"rl_model_replay_buffer_{done_steps}_steps.pkl")
+        if hasattr(model, "load_replay_buffer") and buffer.is_file():
+            model.load_replay_buffer(buffer)
+    else:
+        (output / "evaluations.csv").unlink(missing_ok=True)
+        model = algo_class(env=venv, seed=args.seed, device="cpu", verbose=0, tensorboard_log=args.tensorboard, **hp)
+    callbacks = CallbackList(
+        [
+            CheckpointCallback(
+                save_freq=max(args.checkpoint_freq // n_envs, 1),
+                save_path=str(checkpoints),
+                save_replay_buffer=hasattr(model, "replay_buffer"),
+                save_vecnormalize=bool(normalize),
+            ),
+            HarnessEvalCallback(env_id, env_kwargs, args.eval_freq, args.eval_tasks, output / "evaluations.csv"),
+        ]
+    )
+    start = time.time()
+    remaining = max(total - model.num_timesteps, 0)
+    model.learn(
+        total_timesteps=remaining,
+        callback=callbacks,
+        reset_num_timesteps=resume is None,
+        progress_bar=not args.no_progress,
+        tb_log_name=f"{args.algo}_seed{args.seed}",
+    )
+    wall = time.time() - start
+    final = callbacks.callbacks[1].evaluate()
+
+    model.save(output / "model.zip")
+    if normalize:
+        with (output / "vecnormalize.pkl").open("wb") as handle:
+            pickle.dump(venv, handle)
+    previous = (
+        yaml.safe_load((output / "config.yml").read_text()) if (output / "config.yml").is_file() and resume else {}
+    )
+    config = {
+        "algo": args.algo,
+        "env_id": env_id,
+        "env_kwargs": env_kwargs,
+        "seed": args.seed,
+        "n_envs": n_envs,
+        "hyperparams_file": str(
+            conf_file.relative_to(HERE.parent) if conf_file.is_relative_to(HERE.parent) else conf_file
+        ),
+        "hyperparams": yaml.safe_load(conf_file.read_text())[env_id],
+        "budget": {
+            "env_steps": int(model.num_timesteps),
+            "wall_time_s": round(float(previous.get("budget", {}).get("wall_time_s", 0.0)) + wall, 1),
+        },
+        "final_dev_evaluation": {k: float(v) for k, v in final.items()},
+        "command": "python " + " ".join(sys.argv),
+    }
+    (output / "config.yml").write_text(yaml.safe_dump(config, sort_keys=False))
+    print(f"saved {output}: {model.num_timesteps} steps, {wall:.0f} s, dev success {final['success_rate']:.2f}")
+    venv.close()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

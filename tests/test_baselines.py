@@ -1,0 +1,68 @@
+"""Smoke tests of the RL training pipeline: every algorithm trains a few hundred steps."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+pytest.importorskip("stable_baselines3")
+pytest.importorskip("sb3_contrib")
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "baselines"))
+
+import train  # noqa: E402  (baselines/train.py, a script)
+
+from underactuated2r.evaluation import evaluate_policy, paper_cases  # noqa: E402
+from underactuated2r.evaluation.agents import SB3Agent  # noqa: E402
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac", "td3", "tqc", "her"])
+def test_each_algorithm_trains_saves_and_loads(algo: str, tmp_path: Path) -> None:
+    out = tmp_path / algo
+    argv = ["--algo", algo, "--seed", "0", "--timesteps", "300", "--n-envs", "2", "--eval-freq", "150"]
+    argv += ["--eval-tasks", "1", "--checkpoint-freq", "150", "--output", str(out), "--no-progress"]
+    assert train.main(argv) == 0
+    config = yaml.safe_load((out / "config.yml").read_text())
+    assert config["algo"] == algo and config["budget"]["env_steps"] >= 300
+    curve = (out / "evaluations.csv").read_text().splitlines()
+    assert curve[0].startswith("timesteps,") and len(curve) >= 3
+    agent = SB3Agent.load(out)
+    env_kwargs = {"goal_conditioned": True} if algo == "her" else None
+    record = evaluate_policy(agent, paper_cases()[:1], env_kwargs=env_kwargs, max_steps=50).records[0]
+    assert np.isfinite(record.metrics.final_error)
+
+
+def test_training_resumes_from_the_latest_checkpoint(tmp_path: Path) -> None:
+    argv = ["--algo", "sac", "--timesteps", "200", "--eval-freq", "1000", "--eval-tasks", "1"]
+    argv += ["--checkpoint-freq", "100", "--output", str(tmp_path), "--no-progress"]
+    assert train.main(argv) == 0
+    argv[argv.index("200")] = "400"
+    assert train.main(argv) == 0
+    config = yaml.safe_load((tmp_path / "config.yml").read_text())
+    assert config["budget"]["env_steps"] == 400
+    assert (tmp_path / "checkpoints" / "rl_model_replay_buffer_400_steps.pkl").is_file()
+
+
+def test_rl_zoo3_entry_point_trains(tmp_path: Path) -> None:
+    pytest.importorskip("rl_zoo3")
+    cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", "sac", "--env", "Underactuated2R-v0"]
+    cmd += ["--gym-packages", "underactuated2r", "--conf-file", str(ROOT / "baselines/hyperparams/sac.yml")]
+    cmd += ["-n", "200", "--log-folder", str(tmp_path), "--eval-freq", "-1", "--seed", "0"]
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert list(tmp_path.glob("sac/Underactuated2R-v0_*/Underactuated2R-v0.zip"))
+
+
+def test_bad_arguments_are_rejected() -> None:
+    with pytest.raises(SystemExit):
+        train.parse_args(["--algo", "a2c"])
+    with pytest.raises(SystemExit):
+        train.parse_args(["--algo", "ppo", "--timesteps", "0"])
+    with pytest.raises(ValueError, match="no SB3 model"):
+        SB3Agent.load("/nonexistent/agent")

@@ -1,0 +1,86 @@
+"""Trained Stable-Baselines3 agents as policies of the shared harness.
+
+A saved agent is a folder with ``model.zip``, optional ``vecnormalize.pkl`` (the
+observation statistics of ``VecNormalize``) and ``config.yml`` (algorithm, env id and
+env kwargs, training budget), as written by ``baselines/train.py``.
+"""
+
+from __future__ import annotations
+
+import pickle
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ALGORITHMS = ("ppo", "sac", "td3", "tqc", "her")
+
+
+def algorithm_class(name: str) -> type:
+    """The SB3 / sb3-contrib class of an algorithm name (``her`` is SAC with a HER buffer)."""
+    key = name.lower()
+    if key not in ALGORITHMS:
+        raise ValueError(f"algo must be one of {ALGORITHMS}, got {name!r}")
+    if key == "tqc":
+        from sb3_contrib import TQC
+
+        return TQC
+    import stable_baselines3 as sb3
+
+    return {"ppo": sb3.PPO, "sac": sb3.SAC, "td3": sb3.TD3, "her": sb3.SAC}[key]
+
+
+class SB3Agent:
+    """SB3's ``predict`` with the training-time observation normalisation applied first."""
+
+    def __init__(self, model: Any, normalizer: Any | None = None, config: dict[str, Any] | None = None) -> None:
+        self.model = model
+        self.normalizer = normalizer
+        self.config = dict(config or {})
+        self.diagnostics: dict[str, Any] = {}
+
+    def reset(self) -> None:
+        """Agents are stateless MLPs; nothing to forget."""
+
+    def predict(
+        self, observation: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True
+    ) -> tuple[np.ndarray, Any]:
+        obs = observation
+        if self.normalizer is not None:
+            obs = self.normalizer.normalize_obs(obs)
+        return self.model.predict(obs, state=state, episode_start=episode_start, deterministic=deterministic)
+
+    @property
+    def env_id(self) -> str:
+        return str(self.config.get("env_id", "Underactuated2R-v0"))
+
+    @property
+    def env_kwargs(self) -> dict[str, Any]:
+        return dict(self.config.get("env_kwargs") or {})
+
+    @classmethod
+    def load(cls, path: str | Path, device: str = "cpu") -> SB3Agent:
+        """Load from an agent folder or its ``model.zip``; a clear ``ValueError`` if it is not one."""
+        import yaml
+
+        target = Path(path)
+        folder = target.parent if target.suffix == ".zip" else target
+        model_path = target if target.suffix == ".zip" else folder / "model.zip"
+        if not model_path.is_file():
+            raise ValueError(f"no SB3 model at {model_path} (expected an agent folder or a model .zip)")
+        config_path = folder / "config.yml"
+        config = yaml.safe_load(config_path.read_text()) if config_path.is_file() else {}
+        algo = str(config.get("algo", "ppo"))
+        env = None
+        if algo == "her":  # a HER buffer cannot be rebuilt without an env that has compute_reward
+            from stable_baselines3.common.env_util import make_vec_env
+
+            env = make_vec_env(config.get("env_id", "Underactuated2RGoal-v0"), env_kwargs=config.get("env_kwargs"))
+        model = algorithm_class(algo).load(model_path, env=env, device=device)
+        normalizer = None
+        stats = folder / "vecnormalize.pkl"
+        if stats.is_file():
+            with stats.open("rb") as handle:
+                normalizer = pickle.load(handle)
+            normalizer.training = False
+        return cls(model, normalizer, config)
