@@ -114,6 +114,8 @@ def expert_factory() -> Any:
     expert = getattr(underactuated2r, "SteeringExpert", None)
     if expert is None:
         raise SystemExit("--expert: underactuated2r.SteeringExpert is not available in this checkout")
+    if not hasattr(expert, "from_env"):
+        raise SystemExit("--expert: SteeringExpert has no from_env(env) constructor yet; add one to score it here")
     return lambda env: expert.from_env(env)
 
 
