@@ -24,7 +24,6 @@ import time
 from pathlib import Path
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 import torch
 import yaml
@@ -117,8 +116,7 @@ class HarnessEvalCallback(BaseCallback):
     def evaluate(self) -> dict[str, float]:
         normalizer = self.model.get_vec_normalize_env()
         agent = SB3Agent(self.model, normalizer)
-        factory = lambda i, task: gym.make(self.env_id, **self.env_kwargs)  # noqa: E731
-        summary = evaluate_policy(agent, self.tasks, env_factory=factory).summary
+        summary = evaluate_policy(agent, self.tasks, env_kwargs=self.env_kwargs, env_id=self.env_id).summary
         row = {"timesteps": self.num_timesteps, "wall_time": time.time(), **summary}
         new = not self.log_path.exists()
         with self.log_path.open("a", newline="") as handle:

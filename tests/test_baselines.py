@@ -33,8 +33,7 @@ def test_each_algorithm_trains_saves_and_loads(algo: str, tmp_path: Path) -> Non
     curve = (out / "evaluations.csv").read_text().splitlines()
     assert curve[0].startswith("timesteps,") and len(curve) >= 3
     agent = SB3Agent.load(out)
-    env_kwargs = {"goal_conditioned": True} if algo == "her" else None
-    record = evaluate_policy(agent, paper_cases()[:1], env_kwargs=env_kwargs, max_steps=50).records[0]
+    record = evaluate_policy(agent, paper_cases()[:1], env_id=agent.env_id, max_steps=50).records[0]
     assert np.isfinite(record.metrics.final_error)
 
 

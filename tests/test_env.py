@@ -223,3 +223,21 @@ def test_human_render_with_dummy_display(monkeypatch: pytest.MonkeyPatch) -> Non
     env.reset(seed=0)
     env.step(np.array([0.2]))
     env.close()
+
+
+def test_goal_env_follows_the_gymnasium_robotics_convention() -> None:
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    env = gym.make("Underactuated2RGoal-v0")
+    check_env(env.unwrapped)
+    sb3_check_env(env.unwrapped)
+    obs, _ = env.reset(seed=0, options={"initial_state": [0.0, 1.1], "target": [0.5, 0.8]})
+    assert set(obs) == {"observation", "achieved_goal", "desired_goal"}
+    obs, reward, *_, info = env.step(np.array([0.3]))
+    e, dq = info["error"], info["state"][2:]
+    assert reward == pytest.approx(-(e @ e + 0.01 * dq @ dq), rel=1e-5)
+    batch = env.unwrapped.compute_reward(np.stack([obs["achieved_goal"]] * 3), np.stack([obs["desired_goal"]] * 3), {})
+    np.testing.assert_allclose(batch, reward)
+    at_goal = env.unwrapped.compute_reward(obs["desired_goal"], obs["desired_goal"], {})
+    assert at_goal == pytest.approx(0.0, abs=1e-9)
+    assert not hasattr(gym.make("Underactuated2R-v0").unwrapped, "compute_reward")

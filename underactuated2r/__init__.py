@@ -36,9 +36,8 @@ GOAL_ENV_ID = "Underactuated2RGoal-v0"
 if GOAL_ENV_ID not in registry:
     register(
         id=GOAL_ENV_ID,
-        entry_point="underactuated2r.envs.underactuated2r:Underactuated2REnv",
+        entry_point="underactuated2r.envs.underactuated2r:Underactuated2RGoalEnv",
         max_episode_steps=MAX_EPISODE_STEPS,
-        kwargs={"goal_conditioned": True},
     )
 
 __all__ = [

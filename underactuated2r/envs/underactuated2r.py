@@ -64,11 +64,8 @@ class Underactuated2REnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     Only the observation saturates; the simulated speeds never do. The raw state is in
     ``info["state"]``.
 
-    With ``goal_conditioned=True`` the observation is a ``Dict`` in the gymnasium-robotics
-    convention: ``observation`` and ``achieved_goal`` are entries 0-5 above, and
-    ``desired_goal`` is the target's cos/sin with zero speeds. The reward then comes
-    from ``compute_reward(achieved_goal, desired_goal, info)`` (vectorised, the reward
-    below without its torque term), as ``HerReplayBuffer`` needs.
+    ``Underactuated2RGoal-v0`` (:class:`Underactuated2RGoalEnv`) is the same arm with a
+    ``Dict`` observation in the gymnasium-robotics convention, for ``HerReplayBuffer``.
 
     ## Rewards
 
@@ -116,7 +113,6 @@ class Underactuated2REnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     * ``pos_tol`` (0.01 rad), ``vel_tol`` (0.05 rad/s): success tolerance;
     * ``terminate_on_success`` (False);
     * ``speed_scale`` (10 rad/s), ``max_speed`` (100 rad/s): observation scaling;
-    * ``goal_conditioned`` (False): the Dict observation for HER (``Underactuated2RGoal-v0``);
     * ``render_mode``: None, ``"rgb_array"`` or ``"human"`` (needs pygame).
 
     ## Version History
@@ -125,6 +121,7 @@ class Underactuated2REnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 50}  # noqa: RUF012
+    goal_conditioned = False
 
     def __init__(
         self,
@@ -146,7 +143,6 @@ class Underactuated2REnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         terminate_on_success: bool = False,
         speed_scale: float = 10.0,
         max_speed: float = 100.0,
-        goal_conditioned: bool = False,
         **physical_parameters: float,
     ) -> None:
         unknown = set(physical_parameters) - set(_PARAMETER_NAMES)
@@ -185,7 +181,6 @@ class Underactuated2REnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self.action_space = UniformBox(-1.0, 1.0, (1,), np.float32)
         obs_speed = self.max_speed / self.speed_scale
         high = np.array([1, 1, 1, 1, obs_speed, obs_speed, 1, 1, 1, 1, 1, 1], dtype=np.float32)
-        self.goal_conditioned = bool(goal_conditioned)
         if self.goal_conditioned:
             goal_box = spaces.Box(-high[:6], high[:6], dtype=np.float32)
             self.observation_space = spaces.Dict(
@@ -236,7 +231,7 @@ class Underactuated2REnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         success = info["is_success"]
         if self.goal_conditioned:
             obs = self._goal_observation(obs)
-            reward = float(self.compute_reward(obs["achieved_goal"], obs["desired_goal"], info))
+            reward = float(self._goal_reward(obs["achieved_goal"], obs["desired_goal"]))
         else:
             reward = self.reward(info["error"][0], info["error"][1], self._state[2], self._state[3], a, success)
         terminated = self.terminate_on_success and success
@@ -276,13 +271,7 @@ class Underactuated2REnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         )
         return -cost + self.success_bonus * success
 
-    def compute_reward(self, achieved_goal: Any, desired_goal: Any, info: Any) -> Any:
-        """Goal-conditioned reward (gymnasium-robotics convention), vectorised over leading axes.
-
-        Goals are ``[cos q1, sin q1, cos q2, sin q2, dq1 / speed_scale, dq2 / speed_scale]``;
-        the desired goal is at rest. The reward is the documented one without its torque
-        term, so that HER can relabel transitions from the goals alone.
-        """
+    def _goal_reward(self, achieved_goal: Any, desired_goal: Any) -> Any:
         a = np.asarray(achieved_goal, dtype=np.float64)
         d = np.asarray(desired_goal, dtype=np.float64)
         e1 = np.arctan2(d[..., 1] * a[..., 0] - d[..., 0] * a[..., 1], d[..., 0] * a[..., 0] + d[..., 1] * a[..., 1])
@@ -357,6 +346,23 @@ class Underactuated2REnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         else:
             initial = self.task_distribution.sample_initial(rng, target)
         return initial, target
+
+
+class Underactuated2RGoalEnv(Underactuated2REnv):
+    """Underactuated2RGoal-v0: Underactuated2R-v0 with a goal-conditioned ``Dict`` observation.
+
+    ``observation`` and ``achieved_goal`` are ``[cos q1, sin q1, cos q2, sin q2,
+    dq1 / speed_scale, dq2 / speed_scale]``; ``desired_goal`` is the target's cos/sin with
+    zero speeds (rest). The reward is :meth:`compute_reward`: the documented reward
+    without its torque term, so that hindsight relabelling needs only the goals.
+    Arguments, start, end and info are those of Underactuated2R-v0.
+    """
+
+    goal_conditioned = True
+
+    def compute_reward(self, achieved_goal: Any, desired_goal: Any, info: Any) -> Any:
+        """Vectorised over leading axes, as ``HerReplayBuffer`` calls it."""
+        return self._goal_reward(achieved_goal, desired_goal)
 
 
 class UniformBox(spaces.Box):

@@ -125,6 +125,7 @@ def evaluate_policy(
     keep_trajectories: bool = False,
     env_factory: Callable[[int, Task], gym.Env] | None = None,
     progress: bool = False,
+    env_id: str = ENV_ID,
 ) -> EvaluationResult:
     """Score ``policy`` on every task with the shared metrics.
 
@@ -140,6 +141,7 @@ def evaluate_policy(
         keep_trajectories: keep times, states and torques in each record.
         env_factory: ``(index, task) -> env`` to build perturbed envs (robustness sweeps).
         progress: show a tqdm progress bar when tqdm is installed.
+        env_id: ``Underactuated2R-v0`` or ``Underactuated2RGoal-v0`` (goal-conditioned agents).
     """
     kwargs = dict(env_kwargs or {})
     records: list[EpisodeRecord] = []
@@ -152,7 +154,7 @@ def evaluate_policy(
         except ImportError:  # progress bars are optional
             pass
     for i, task in iterator:
-        env = env_factory(i, task) if env_factory is not None else gym.make(ENV_ID, **kwargs)
+        env = env_factory(i, task) if env_factory is not None else gym.make(env_id, **kwargs)
         try:
             episode_policy = policy if hasattr(policy, "predict") else policy(env)
             times, states, torques, _ = rollout(episode_policy, env, task, seed=seed + i, max_steps=max_steps)
