@@ -129,6 +129,20 @@ class HarnessEvalCallback(BaseCallback):
         return summary
 
 
+class LatestCheckpointCallback(CheckpointCallback):
+    """``CheckpointCallback`` that keeps only the newest checkpoint (model, buffer, statistics)."""
+
+    def _on_step(self) -> bool:
+        result = super()._on_step()
+        if self.n_calls % self.save_freq == 0:
+            newest = latest_checkpoint(Path(self.save_path))
+            if newest is not None:
+                for path in Path(self.save_path).glob("rl_model_*_steps.*"):
+                    if not path.name.endswith(f"_{newest[1]}_steps{path.suffix}"):
+                        path.unlink(missing_ok=True)
+        return result
+
+
 def latest_checkpoint(folder: Path) -> tuple[Path, int] | None:
     found = []
     for path in folder.glob("rl_model_*_steps.zip"):
@@ -188,7 +202,7 @@ def main(argv: list[str] | None = None) -> int:
         model = algo_class(env=venv, seed=args.seed, device="cpu", verbose=0, tensorboard_log=args.tensorboard, **hp)
     callbacks = CallbackList(
         [
-            CheckpointCallback(
+            LatestCheckpointCallback(
                 save_freq=max(args.checkpoint_freq // n_envs, 1),
                 save_path=str(checkpoints),
                 save_replay_buffer=hasattr(model, "replay_buffer"),
