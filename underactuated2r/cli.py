@@ -77,12 +77,6 @@ def run_demo(args: argparse.Namespace) -> int:
     return 0 if all(r.metrics.success for r in result.records) else 1
 
 
-def run_analyze(args: argparse.Namespace) -> int:
-    from underactuated2r.analysis.report import main as analyze_main
-
-    return analyze_main(args.analysis_args)
-
-
 def build_parser() -> argparse.ArgumentParser:
     parser = _ArgumentParser(prog="underactuated2r", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_ArgumentParser)
@@ -90,13 +84,17 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--env-kwargs", type=_env_kwargs, default=None, help="JSON object of gym.make kwargs")
     demo.add_argument("--progress", action="store_true", help="show a progress bar")
     demo.set_defaults(func=run_demo)
-    analyze = sub.add_parser("analyze", help="the paper's characteristics analysis at one equilibrium", add_help=False)
-    analyze.add_argument("analysis_args", nargs=argparse.REMAINDER, help="see `underactuated2r analyze --help`")
-    analyze.set_defaults(func=run_analyze)
+    # `analyze` hands its arguments to underactuated2r.analysis.report (see main); listed here for --help.
+    sub.add_parser("analyze", help="the paper's characteristics analysis at one equilibrium (--theta2, --H)")
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["analyze"]:
+        from underactuated2r.analysis.report import main as analyze_main
+
+        return analyze_main(argv[1:])
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
