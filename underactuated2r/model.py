@@ -600,3 +600,75 @@ def step_jacobians(
     B = np.empty((x.shape[0], STATE_DIM))
     _step_jacobian_batch(params.coefficients(), x, tau, float(dt), int(substeps), float(eps), A, B)
     return A, B
+
+
+# --------------------------------------------------------------------------------------
+# Appended for the perturbation wrappers (issue 8): a generalised torque on both joints.
+# The passive joint has no actuator, but a real arm is pushed on both joints by the world
+# (contacts, cable drag, a hand). The default torque-on-joint-1 kernels above stay the
+# env's hot path; these run only while a disturbance is active.
+# --------------------------------------------------------------------------------------
+
+
+@numba.njit(cache=True, inline="always")
+def _generalized_accelerations(
+    p: FloatArray, s2: float, c2: float, dq1: float, dq2: float, tau1: float, tau2: float
+) -> tuple[float, float]:
+    """Eq. (1) with ``[tau1, tau2]`` on the right: the passive row gains ``tau2 / m22``."""
+    m11 = p[_A] + 2.0 * p[_B] * c2
+    m12 = p[_D] + p[_B] * c2
+    h1 = -p[_B] * s2 * (2.0 * dq1 * dq2 + dq2 * dq2)
+    rest = _passive_acceleration(p, s2, c2, dq1, dq2, 0.0) + tau2 / p[_D]
+    ddq1 = (tau1 - h1 - p[_B1] * dq1 - m12 * rest) / (m11 - m12 * m12 / p[_D])
+    ddq2 = _passive_acceleration(p, s2, c2, dq1, dq2, ddq1) + tau2 / p[_D]
+    return ddq1, ddq2
+
+
+@numba.njit(cache=True)
+def _rk4_generalized_single(
+    p: FloatArray, x: FloatArray, tau1: float, tau2: float, dt: float, substeps: int, out: FloatArray
+) -> None:
+    h = dt / substeps
+    q1, q2, dq1, dq2 = x[0], x[1], x[2], x[3]
+    for _ in range(substeps):
+        k1a, k1p = _generalized_accelerations(p, math.sin(q2), math.cos(q2), dq1, dq2, tau1, tau2)
+        q2b, dq1b, dq2b = q2 + 0.5 * h * dq2, dq1 + 0.5 * h * k1a, dq2 + 0.5 * h * k1p
+        k2a, k2p = _generalized_accelerations(p, math.sin(q2b), math.cos(q2b), dq1b, dq2b, tau1, tau2)
+        q2c, dq1c, dq2c = q2 + 0.5 * h * dq2b, dq1 + 0.5 * h * k2a, dq2 + 0.5 * h * k2p
+        k3a, k3p = _generalized_accelerations(p, math.sin(q2c), math.cos(q2c), dq1c, dq2c, tau1, tau2)
+        q2d, dq1d, dq2d = q2 + h * dq2c, dq1 + h * k3a, dq2 + h * k3p
+        k4a, k4p = _generalized_accelerations(p, math.sin(q2d), math.cos(q2d), dq1d, dq2d, tau1, tau2)
+        q1 += h / 6.0 * (dq1 + 2.0 * dq1b + 2.0 * dq1c + dq1d)
+        q2 += h / 6.0 * (dq2 + 2.0 * dq2b + 2.0 * dq2c + dq2d)
+        dq1 += h / 6.0 * (k1a + 2.0 * k2a + 2.0 * k3a + k4a)
+        dq2 += h / 6.0 * (k1p + 2.0 * k2p + 2.0 * k3p + k4p)
+    out[0], out[1], out[2], out[3] = q1, q2, dq1, dq2
+
+
+def generalized_accelerations(params: ArmParameters, state: ArrayLike, tau1: float, tau2: float) -> FloatArray:
+    """Joint accelerations of one state ``(4,)`` under torque ``tau1`` on joint 1 and ``tau2`` on joint 2."""
+    x, single = _as_states(state)
+    if not single:
+        raise ValueError(f"state must have shape (4,), got {x.shape}")
+    p = params.coefficients()
+    return np.array(_generalized_accelerations(p, math.sin(x[0, 1]), math.cos(x[0, 1]), x[0, 2], x[0, 3], tau1, tau2))
+
+
+def step_generalized(
+    params: ArmParameters, state: ArrayLike, tau1: float, tau2: float, dt: float, substeps: int = 8
+) -> FloatArray:
+    """:func:`step` for one state with a generalised torque ``[tau1, tau2]`` held over ``dt``."""
+    validate_integration(dt, substeps)
+    x, single = _as_states(state)
+    if not single:
+        raise ValueError(f"state must have shape (4,), got {x.shape}")
+    out = np.empty(STATE_DIM)
+    _rk4_generalized_single(params.coefficients(), x[0], float(tau1), float(tau2), float(dt), int(substeps), out)
+    return out
+
+
+def step_generalized_into(
+    coefficients: FloatArray, state: FloatArray, tau1: float, tau2: float, dt: float, substeps: int, out: FloatArray
+) -> None:
+    """Unchecked :func:`step_generalized` for the env, like :func:`step_into`."""
+    _rk4_generalized_single(coefficients, state, tau1, tau2, dt, substeps, out)

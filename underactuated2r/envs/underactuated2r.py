@@ -196,6 +196,8 @@ class Underactuated2REnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._time = 0.0
         self._steps = 0
         self._last_torque = 0.0
+        # None on the default path: the step then runs the plain torque-on-joint-1 kernel.
+        self._external_torque: tuple[float, float] | None = None
         self._renderer: Any = None
 
     # ------------------------------------------------------------------ API
@@ -220,7 +222,13 @@ class Underactuated2REnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         if clipped:
             a = 1.0 if a > 1.0 else -1.0
         torque = a * self.torque_limit
-        model.step_into(self._coefficients, self._state, torque, self.dt, self.substeps, self._next_state)
+        if self._external_torque is None:
+            model.step_into(self._coefficients, self._state, torque, self.dt, self.substeps, self._next_state)
+        else:
+            ext1, ext2 = self._external_torque
+            model.step_generalized_into(
+                self._coefficients, self._state, torque + ext1, ext2, self.dt, self.substeps, self._next_state
+            )
         if not (math.isfinite(self._next_state[2]) and math.isfinite(self._next_state[3])):
             raise RuntimeError(f"integration diverged from state {self._state.tolist()} under torque {torque}")
         self._state, self._next_state = self._next_state, self._state
@@ -285,6 +293,36 @@ class Underactuated2REnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         desired = np.zeros(6, dtype=np.float32)
         desired[:4] = obs[6:10]
         return {"observation": obs[:6].copy(), "achieved_goal": obs[:6].copy(), "desired_goal": desired}
+
+    # ------------------------------------------------------------ perturbations
+    def set_params(self, params: ArmParameters) -> None:
+        """Replace the plant's physical parameters (domain randomisation); takes effect at the next step."""
+        if not isinstance(params, ArmParameters):
+            raise ValueError(f"params must be an ArmParameters, got {type(params).__name__}")
+        self.params = params
+        self._coefficients = params.coefficients()
+        if self._renderer is not None:  # the drawing uses the link lengths
+            self._renderer.close()
+            self._renderer = None
+
+    def set_external_torque(self, joint1: float = 0.0, joint2: float = 0.0) -> None:
+        """A disturbance torque (N m) on each joint, added to the actuator's and held until changed.
+
+        ``info["torque"]`` stays the actuator's torque. ``set_external_torque()`` (both
+        zero) restores the default, fastest step.
+        """
+        values = []
+        for name, value in (("joint1", joint1), ("joint2", joint2)):
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+                raise ValueError(f"external torque {name} must be a real number (N m), got {value!r}")
+            if not math.isfinite(value):
+                raise ValueError(f"external torque {name} must be finite (N m), got {value!r}")
+            values.append(float(value))
+        self._external_torque = None if values == [0.0, 0.0] else (values[0], values[1])
+
+    @property
+    def external_torque(self) -> tuple[float, float]:
+        return (0.0, 0.0) if self._external_torque is None else self._external_torque
 
     # ------------------------------------------------------------ accessors
     @property
