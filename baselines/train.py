@@ -36,7 +36,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecMonitor, VecNormalize
 import underactuated2r
 from underactuated2r.envs.sb3 import make_sb3_vec_env
 from underactuated2r.evaluation import evaluate_policy
-from underactuated2r.evaluation.agents import ALGORITHMS, SB3Agent, algorithm_class
+from underactuated2r.evaluation.agents import ALGORITHMS, ResidualAgent, SB3Agent, algorithm_class
 from underactuated2r.tasks import random_suite
 
 HERE = Path(__file__).resolve().parent
@@ -89,9 +89,15 @@ def read_hyperparameters(conf_file: Path, env_id: str) -> dict[str, Any]:
     return hp
 
 
-def make_env(env_id: str, n_envs: int, seed: int, env_kwargs: dict[str, Any]) -> VecEnv:
-    if env_id == underactuated2r.ENV_ID:
-        venv: VecEnv = make_sb3_vec_env(n_envs, seed=seed, **env_kwargs)  # the native batched env
+def make_env(algo: str, env_id: str, n_envs: int, seed: int, env_kwargs: dict[str, Any]) -> VecEnv:
+    if algo == "residual":
+        from underactuated2r.control.residual import ResidualExpertWrapper
+
+        venv: VecEnv = make_vec_env(
+            env_id, n_envs=n_envs, seed=seed, env_kwargs=env_kwargs, wrapper_class=ResidualExpertWrapper
+        )
+    elif env_id == underactuated2r.ENV_ID:
+        venv = make_sb3_vec_env(n_envs, seed=seed, **env_kwargs)  # the native batched env
     else:
         venv = make_vec_env(env_id, n_envs=n_envs, seed=seed, env_kwargs=env_kwargs)
     return VecMonitor(venv)
@@ -100,8 +106,11 @@ def make_env(env_id: str, n_envs: int, seed: int, env_kwargs: dict[str, Any]) ->
 class HarnessEvalCallback(BaseCallback):
     """Every ``eval_freq`` env steps, score the agent on the development suite with the shared metrics."""
 
-    def __init__(self, env_id: str, env_kwargs: dict[str, Any], eval_freq: int, n_tasks: int, log_path: Path) -> None:
+    def __init__(
+        self, algo: str, env_id: str, env_kwargs: dict[str, Any], eval_freq: int, n_tasks: int, log_path: Path
+    ) -> None:
         super().__init__()
+        self.algo = algo
         self.env_id, self.env_kwargs = env_id, env_kwargs
         self.eval_freq, self.tasks = eval_freq, random_suite(n_tasks, seed=DEV_SUITE_SEED)
         self.log_path = log_path
@@ -115,7 +124,7 @@ class HarnessEvalCallback(BaseCallback):
 
     def evaluate(self) -> dict[str, float]:
         normalizer = self.model.get_vec_normalize_env()
-        agent = SB3Agent(self.model, normalizer)
+        agent = (ResidualAgent if self.algo == "residual" else SB3Agent)(self.model, normalizer)
         summary = evaluate_policy(agent, self.tasks, env_kwargs=self.env_kwargs, env_id=self.env_id).summary
         row = {"timesteps": self.num_timesteps, "wall_time": time.time(), **summary}
         new = not self.log_path.exists()
@@ -177,7 +186,7 @@ def main(argv: list[str] | None = None) -> int:
 
     set_random_seed(args.seed)
     torch.set_num_threads(1)
-    venv = make_env(env_id, n_envs, args.seed, env_kwargs)
+    venv = make_env(args.algo, env_id, n_envs, args.seed, env_kwargs)
     if normalize:
         options = normalize if isinstance(normalize, dict) else {}
         venv = VecNormalize(venv, **options)
@@ -208,7 +217,9 @@ def main(argv: list[str] | None = None) -> int:
                 save_replay_buffer=hasattr(model, "replay_buffer"),
                 save_vecnormalize=bool(normalize),
             ),
-            HarnessEvalCallback(env_id, env_kwargs, args.eval_freq, args.eval_tasks, output / "evaluations.csv"),
+            HarnessEvalCallback(
+                args.algo, env_id, env_kwargs, args.eval_freq, args.eval_tasks, output / "evaluations.csv"
+            ),
         ]
     )
     start = time.time()

@@ -22,7 +22,7 @@ from underactuated2r.evaluation import evaluate_policy, paper_cases  # noqa: E40
 from underactuated2r.evaluation.agents import SB3Agent  # noqa: E402
 
 
-@pytest.mark.parametrize("algo", ["ppo", "sac", "td3", "tqc", "her"])
+@pytest.mark.parametrize("algo", ["ppo", "sac", "td3", "tqc", "her", "residual"])
 def test_each_algorithm_trains_saves_and_loads(algo: str, tmp_path: Path) -> None:
     out = tmp_path / algo
     argv = ["--algo", algo, "--seed", "0", "--timesteps", "300", "--n-envs", "2", "--eval-freq", "150"]

@@ -13,11 +13,14 @@ from typing import Any
 
 import numpy as np
 
-ALGORITHMS = ("ppo", "sac", "td3", "tqc", "her")
+ALGORITHMS = ("ppo", "sac", "td3", "tqc", "her", "residual")
 
 
 def algorithm_class(name: str) -> type:
-    """The SB3 / sb3-contrib class of an algorithm name (``her`` is SAC with a HER buffer)."""
+    """The SB3 / sb3-contrib class of an algorithm name.
+
+    ``her`` is SAC with a HER buffer; ``residual`` is SAC learning a correction to the expert.
+    """
     key = name.lower()
     if key not in ALGORITHMS:
         raise ValueError(f"algo must be one of {ALGORITHMS}, got {name!r}")
@@ -27,7 +30,7 @@ def algorithm_class(name: str) -> type:
         return TQC
     import stable_baselines3 as sb3
 
-    return {"ppo": sb3.PPO, "sac": sb3.SAC, "td3": sb3.TD3, "her": sb3.SAC}[key]
+    return {"ppo": sb3.PPO, "sac": sb3.SAC, "td3": sb3.TD3, "her": sb3.SAC, "residual": sb3.SAC}[key]
 
 
 class SB3Agent:
@@ -59,8 +62,12 @@ class SB3Agent:
         return dict(self.config.get("env_kwargs") or {})
 
     @classmethod
-    def load(cls, path: str | Path, device: str = "cpu") -> SB3Agent:
-        """Load from an agent folder or its ``model.zip``; a clear ``ValueError`` if it is not one."""
+    def load(cls, path: str | Path, device: str = "cpu") -> SB3Agent | ResidualAgent:
+        """Load from an agent folder or its ``model.zip``; a clear ``ValueError`` if it is not one.
+
+        A residual agent comes back as a :class:`ResidualAgent`, a factory ``env -> policy``
+        (it needs the env to build its expert), which ``evaluate_policy`` accepts as well.
+        """
         import yaml
 
         target = Path(path)
@@ -83,4 +90,22 @@ class SB3Agent:
             with stats.open("rb") as handle:
                 normalizer = pickle.load(handle)
             normalizer.training = False
+        if algo == "residual":
+            return ResidualAgent(model, normalizer, config)
         return cls(model, normalizer, config)
+
+
+class ResidualAgent(SB3Agent):
+    """A trained residual model: call it with an env to get the expert-plus-residual policy."""
+
+    def __call__(self, env: Any) -> Any:
+        from underactuated2r.control.expert import SteeringExpert
+        from underactuated2r.control.residual import DEFAULT_RESIDUAL_SCALE, ResidualPolicy
+
+        scale = float(self.config.get("residual_scale", DEFAULT_RESIDUAL_SCALE))
+        return ResidualPolicy(SteeringExpert.from_env(env), self.model, self.normalizer, scale)
+
+    def __getattribute__(self, name: str) -> Any:
+        if name == "predict":  # the harness must build one policy per env, through __call__
+            raise AttributeError(name)
+        return super().__getattribute__(name)
