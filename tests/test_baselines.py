@@ -15,6 +15,7 @@ pytest.importorskip("sb3_contrib")
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "baselines"))
+sys.path.insert(0, str(ROOT / "benchmarks"))
 
 import train  # noqa: E402  (baselines/train.py, a script)
 
@@ -65,3 +66,26 @@ def test_bad_arguments_are_rejected() -> None:
         train.parse_args(["--algo", "ppo", "--timesteps", "0"])
     with pytest.raises(ValueError, match="no SB3 model"):
         SB3Agent.load("/nonexistent/agent")
+
+
+def test_comparison_table_has_the_expected_columns(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import csv
+
+    import compare  # baselines/compare.py
+
+    import common  # benchmarks/common.py
+
+    models = tmp_path / "models"
+    argv = ["--algo", "ppo", "--timesteps", "128", "--n-envs", "2", "--eval-freq", "1000", "--eval-tasks", "1"]
+    assert train.main([*argv, "--output", str(models / "ppo" / "seed0"), "--no-progress"]) == 0
+    monkeypatch.setattr(compare, "MODELS", models)
+    monkeypatch.setattr(compare, "RESULTS", tmp_path / "results")
+    monkeypatch.setattr(common, "RESULTS", tmp_path / "results")
+    assert compare.main(["--quick", "--name", "table"]) == 0
+    with (tmp_path / "results" / "table.csv").open() as handle:
+        rows = list(csv.DictReader(handle))
+    assert set(compare.COLUMNS) == set(rows[0])
+    assert {r["policy"] for r in rows} >= {"expert", "ppo"}
+    assert {r["suite"] for r in rows} == {"paper", "random100"}
+    text = (tmp_path / "results" / "table.md").read_text()
+    assert "| policy | suite | seeds | success |" in text and "## Machine" in text
