@@ -1,0 +1,485 @@
+"""Perturbations of Underactuated2R-v0 for robustness studies: Gymnasium wrappers, all off by default.
+
+The categories follow the double_pendulum (RealAIGym) robustness benchmark and
+safe-control-gym's disturbance suite:
+
+| category | how | where in ``info["perturbation"]`` |
+|---|---|---|
+| model mismatch, fixed | env kwargs (``m2=0.55``) or ``params=ArmParameters().scaled(m2=1.1)`` | — (``env.unwrapped.params``) |
+| domain randomisation | :class:`DomainRandomization`: scale factors or values drawn per episode | ``domain_randomization`` |
+| passive-joint friction | env kwargs ``b2`` (viscous) and ``coulomb2`` (Coulomb), or randomised by :class:`DomainRandomization` ``values`` | — |
+| measurement noise | :class:`ObservationNoise`: Gaussian on angles and speeds | ``observation_noise`` |
+| actuator noise | :class:`ActionNoise`: Gaussian torque noise (N m) | ``action_noise`` |
+| actuator lag | :class:`ActuatorLag`: first-order lag (time constant or responsiveness) | ``actuator_lag`` |
+| action delay | :class:`ActionDelay`: the torque commanded ``k`` control steps ago | ``action_delay`` |
+| observation delay | :class:`ObservationDelay`: the observation of ``k`` control steps ago | ``observation_delay`` |
+| disturbance | :class:`Disturbance`: a step or impulse torque on either joint | ``disturbance`` |
+
+Every stochastic wrapper draws from its own generator, seeded from the seed passed to
+``reset`` (and its own key), so a seed fixes the perturbation, and a perturbation never
+shifts the env's own task draws: the same seed gives the same tasks with and without it.
+``info["state"]``, ``info["error"]`` and ``info["is_success"]`` stay the true plant's, so
+scores measure the plant, not the corrupted measurement. :func:`apply_perturbations`
+stacks the wrappers in the order a real loop has them (plant, actuator, sensor).
+"""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+import itertools
+import math
+import zlib
+from collections.abc import Mapping
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from numpy.typing import NDArray
+
+from underactuated2r.envs.underactuated2r import Underactuated2REnv, _action_value
+from underactuated2r.model import ArmParameters
+
+__all__ = [
+    "ActionDelay",
+    "ActionNoise",
+    "ActuatorLag",
+    "Disturbance",
+    "DomainRandomization",
+    "ObservationDelay",
+    "ObservationNoise",
+    "apply_perturbations",
+]
+
+_PARAMETER_NAMES = tuple(f.name for f in dataclasses.fields(ArmParameters))
+
+
+def _check_number(name: str, value: Any, low: float, high: float = math.inf, *, low_open: bool = False) -> float:
+    ok_type = not isinstance(value, bool) and isinstance(value, (int, float, np.floating, np.integer))
+    if ok_type and math.isfinite(value) and (value > low if low_open else value >= low) and value <= high:
+        return float(value)
+    bracket = "(" if low_open else "["
+    upper = "inf)" if math.isinf(high) else f"{high}]"
+    raise ValueError(f"{name} must be a finite number in {bracket}{low}, {upper}, got {value!r}")
+
+
+def _check_steps(name: str, value: Any) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not 0 <= value <= 1000:
+        raise ValueError(f"{name} must be an integer in [0, 1000] control steps, got {value!r}")
+    return int(value)
+
+
+def _base(env: gym.Env) -> Underactuated2REnv:
+    base = env.unwrapped
+    if not isinstance(base, Underactuated2REnv):
+        raise ValueError(f"perturbation wrappers need an Underactuated2R env, got {type(base).__name__}")
+    return base
+
+
+class _Perturbation(gym.Wrapper):
+    """Common part: a private generator seeded from ``reset(seed=...)`` and an ``info`` entry."""
+
+    key = "perturbation"
+
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        self.base = _base(env)
+        self._rng: np.random.Generator | None = None
+
+    def _reseed(self, seed: int | None) -> np.random.Generator:
+        # The key goes into the seed sequence so that two wrappers given one seed draw independent streams.
+        if seed is not None:
+            self._rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(zlib.crc32(self.key.encode()),)))
+        elif self._rng is None:  # never seeded: fresh entropy, as Gymnasium does for an unseeded env
+            self._rng = np.random.default_rng()
+        return self._rng
+
+    @property
+    def rng(self) -> np.random.Generator:
+        return self._reseed(None)
+
+    def _report(self, info: dict[str, Any], values: dict[str, Any]) -> dict[str, Any]:
+        info.setdefault("perturbation", {})[self.key] = values
+        return info
+
+
+class DomainRandomization(_Perturbation):
+    """New physical parameters at every reset: scale factors of the nominal arm, or absolute values.
+
+    Args:
+        env: an Underactuated2R env (the nominal arm is its ``params`` when wrapped).
+        scales: field -> factor (fixed) or ``(low, high)`` (uniform per episode), e.g.
+            ``{"m2": (0.9, 1.1), "l1": 0.95}``.
+        values: field -> value or ``(low, high)``, for fields whose nominal is 0, e.g.
+            ``{"b2": (0.0, 0.01), "coulomb2": (0.0, 0.005)}`` (passive-joint friction).
+
+    Every corner of the ranges is checked to be a valid :class:`ArmParameters` at
+    construction, so a reset never fails on a draw.
+    """
+
+    key = "domain_randomization"
+
+    def __init__(
+        self,
+        env: gym.Env,
+        scales: Mapping[str, float | tuple[float, float]] | None = None,
+        values: Mapping[str, float | tuple[float, float]] | None = None,
+    ) -> None:
+        super().__init__(env)
+        self.nominal = self.base.params
+        self.scales = self._ranges("scales", scales or {}, low=0.0, low_open=True)
+        self.values = self._ranges("values", values or {}, low=0.0, low_open=False)
+        both = set(self.scales) & set(self.values)
+        if both:
+            raise ValueError(f"DomainRandomization: field(s) {sorted(both)} given in both scales and values")
+        corners = [[(name, bound) for bound in sorted(set(r))] for name, r in {**self.scales, **self.values}.items()]
+        for corner in itertools.product(*corners):
+            try:
+                self._params(dict(corner))
+            except ValueError as exc:
+                raise ValueError(
+                    f"DomainRandomization: the range corner {dict(corner)} is not a valid arm: {exc}"
+                ) from exc
+        self.factors: dict[str, float] = {}
+
+    @staticmethod
+    def _ranges(
+        label: str, spec: Mapping[str, float | tuple[float, float]], low: float, low_open: bool
+    ) -> dict[str, tuple[float, float]]:
+        out = {}
+        for name, value in spec.items():
+            if name not in _PARAMETER_NAMES:
+                raise ValueError(f"DomainRandomization {label}: unknown field {name!r}; fields are {_PARAMETER_NAMES}")
+            pair = tuple(value) if isinstance(value, (tuple, list)) else (value, value)
+            if len(pair) != 2:
+                raise ValueError(
+                    f"DomainRandomization {label}[{name!r}] must be a number or (low, high), got {value!r}"
+                )
+            lo = _check_number(f"DomainRandomization {label}[{name!r}] low", pair[0], low, low_open=low_open)
+            hi = _check_number(f"DomainRandomization {label}[{name!r}] high", pair[1], low, low_open=low_open)
+            if hi < lo:
+                raise ValueError(f"DomainRandomization {label}[{name!r}] needs low <= high, got {value!r}")
+            out[name] = (lo, hi)
+        return out
+
+    def _params(self, draw: dict[str, float]) -> ArmParameters:
+        scaled = {k: v for k, v in draw.items() if k in self.scales}
+        absolute = {k: v for k, v in draw.items() if k in self.values}
+        return self.nominal.scaled(**scaled).replace(**absolute)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
+        rng = self._reseed(seed)
+        draw = {
+            name: float(rng.uniform(lo, hi)) if hi > lo else lo
+            for name, (lo, hi) in {**self.scales, **self.values}.items()
+        }
+        self.base.set_params(self._params(draw))
+        self.factors = draw
+        obs, info = self.env.reset(seed=seed, options=options)
+        return obs, self._info(info)
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        return obs, reward, terminated, truncated, self._info(info)
+
+    def _info(self, info: dict[str, Any]) -> dict[str, Any]:
+        return self._report(info, {"draw": dict(self.factors), "H": self.base.params.H})
+
+
+class ObservationNoise(_Perturbation):
+    """Gaussian measurement noise: ``angle_sigma`` (rad) on both angles, ``speed_sigma`` (rad/s) on both speeds.
+
+    The noise corrupts the observation the policy sees (angles, speeds and the errors
+    derived from the angles, consistently, as one noisy encoder reading would); the
+    noisy speeds saturate like the env's. ``info["perturbation"]["observation_noise"]``
+    holds the noise drawn this step.
+    """
+
+    key = "observation_noise"
+
+    def __init__(self, env: gym.Env, angle_sigma: float = 0.0, speed_sigma: float = 0.0) -> None:
+        super().__init__(env)
+        if not isinstance(env.observation_space, spaces.Box) or env.observation_space.shape != (12,):
+            raise ValueError("ObservationNoise needs the (12,) Box observation of Underactuated2R-v0")
+        self.angle_sigma = _check_number("angle_sigma (rad)", angle_sigma, 0.0, math.pi)
+        self.speed_sigma = _check_number("speed_sigma (rad/s)", speed_sigma, 0.0)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
+        self._reseed(seed)
+        obs, info = self.env.reset(seed=seed, options=options)
+        return self._corrupt(obs, info)
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        obs, info = self._corrupt(obs, info)
+        return obs, reward, terminated, truncated, info
+
+    def _corrupt(self, obs: NDArray[np.float32], info: dict[str, Any]) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        rng = self.rng
+        angle_noise = rng.normal(0.0, self.angle_sigma, 2) if self.angle_sigma > 0 else np.zeros(2)
+        speed_noise = rng.normal(0.0, self.speed_sigma, 2) if self.speed_sigma > 0 else np.zeros(2)
+        x = np.asarray(obs, dtype=np.float64)
+        out = x.copy()
+        for j, (c, s) in enumerate(((0, 1), (2, 3))):
+            theta = math.atan2(x[s], x[c]) + angle_noise[j]
+            out[c], out[s] = math.cos(theta), math.sin(theta)
+            # The error is target - angle, so the angle's noise enters it with the opposite sign.
+            error = x[10 + j] * math.pi - angle_noise[j]
+            out[10 + j] = ((error + math.pi) % (2.0 * math.pi) - math.pi) / math.pi
+        limit = self.base.max_speed / self.base.speed_scale
+        out[4:6] = np.clip(x[4:6] + speed_noise / self.base.speed_scale, -limit, limit)
+        self._report(info, {"angle_noise": angle_noise, "speed_noise": speed_noise})
+        return out.astype(np.float32), info
+
+
+class ActionNoise(_Perturbation):
+    """Gaussian torque noise of ``torque_sigma`` (N m) added to the commanded torque before saturation."""
+
+    key = "action_noise"
+
+    def __init__(self, env: gym.Env, torque_sigma: float = 0.0) -> None:
+        super().__init__(env)
+        self.torque_sigma = _check_number("torque_sigma (N m)", torque_sigma, 0.0)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
+        self._reseed(seed)
+        obs, info = self.env.reset(seed=seed, options=options)
+        return obs, self._report(info, {"torque_noise": 0.0})
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        a = _action_value(action)  # bad input fails here, with the env's message
+        noise = float(self.rng.normal(0.0, self.torque_sigma)) if self.torque_sigma > 0 else 0.0
+        noisy = np.array([a + noise / self.base.torque_limit], dtype=np.float32)
+        obs, reward, terminated, truncated, info = self.env.step(noisy)
+        return obs, reward, terminated, truncated, self._report(info, {"torque_noise": noise})
+
+
+class ActuatorLag(_Perturbation):
+    """First-order actuator: ``applied_k = applied_{k-1} + alpha (command_k - applied_{k-1})``.
+
+    Give either ``time_constant`` (s), with ``alpha = 1 - exp(-dt / time_constant)`` (the
+    exact discretisation of a first-order lag at the control rate), or ``responsiveness``
+    ``alpha`` in (0, 1] directly (1 = no lag). The command is saturated to [-1, 1] first, as
+    a drive saturates its setpoint; ``info["action_clipped"]`` reports it. The actuator
+    starts at rest (zero torque) every episode.
+    """
+
+    key = "actuator_lag"
+
+    def __init__(self, env: gym.Env, time_constant: float | None = None, responsiveness: float | None = None) -> None:
+        super().__init__(env)
+        if (time_constant is None) == (responsiveness is None):
+            raise ValueError("ActuatorLag needs exactly one of time_constant (s, >= 0) or responsiveness (0, 1]")
+        if time_constant is not None:
+            tc = _check_number("time_constant (s)", time_constant, 0.0)
+            self.alpha = 1.0 if tc == 0 else 1.0 - math.exp(-self.base.dt / tc)
+        else:
+            self.alpha = _check_number("responsiveness", responsiveness, 0.0, 1.0, low_open=True)
+        self.applied = 0.0
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
+        self.applied = 0.0
+        obs, info = self.env.reset(seed=seed, options=options)
+        return obs, self._report(info, {"applied_action": 0.0, "alpha": self.alpha})
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        a = _action_value(action)
+        command = min(max(a, -1.0), 1.0)
+        self.applied += self.alpha * (command - self.applied)
+        obs, reward, terminated, truncated, info = self.env.step(np.array([self.applied], dtype=np.float32))
+        info["action_clipped"] = bool(info["action_clipped"] or command != a)
+        return (
+            obs,
+            reward,
+            terminated,
+            truncated,
+            self._report(info, {"applied_action": self.applied, "alpha": self.alpha}),
+        )
+
+
+class ActionDelay(_Perturbation):
+    """The plant receives the action commanded ``steps`` control steps earlier; zero torque before that."""
+
+    key = "action_delay"
+
+    def __init__(self, env: gym.Env, steps: int = 0) -> None:
+        super().__init__(env)
+        self.steps = _check_steps("action delay steps", steps)
+        self._queue: collections.deque[NDArray[np.float32]] = collections.deque()
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
+        self._queue = collections.deque(np.zeros(1, dtype=np.float32) for _ in range(self.steps))
+        obs, info = self.env.reset(seed=seed, options=options)
+        return obs, self._report(info, {"steps": self.steps, "applied_action": 0.0})
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        # Validate now: a bad action must fail at the step it is given, not ``steps`` later.
+        self._queue.append(np.array([_action_value(action)], dtype=np.float32))
+        applied = self._queue.popleft()
+        obs, reward, terminated, truncated, info = self.env.step(applied)
+        return (
+            obs,
+            reward,
+            terminated,
+            truncated,
+            self._report(info, {"steps": self.steps, "applied_action": float(applied[0])}),
+        )
+
+
+class ObservationDelay(_Perturbation):
+    """The policy sees the observation of ``steps`` control steps ago; the first one is repeated at the start."""
+
+    key = "observation_delay"
+
+    def __init__(self, env: gym.Env, steps: int = 0) -> None:
+        super().__init__(env)
+        self.steps = _check_steps("observation delay steps", steps)
+        self._queue: collections.deque[Any] = collections.deque()
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
+        obs, info = self.env.reset(seed=seed, options=options)
+        # The arm starts at rest, so the first reading is also what a sensor would have shown before it.
+        self._queue = collections.deque([obs] * (self.steps + 1), maxlen=self.steps + 1)
+        return self._queue[0], self._report(info, {"steps": self.steps})
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        self._queue.append(obs)
+        return self._queue[0], reward, terminated, truncated, self._report(info, {"steps": self.steps})
+
+
+class Disturbance(_Perturbation):
+    """An external torque on joint 1 or 2 (the passive one) for part of each episode.
+
+    Args:
+        joint: 1 or 2.
+        magnitude: ``kind="step"``: the torque (N m), held from ``start`` for ``duration``
+            (default: to the end of the episode). ``kind="impulse"``: the angular impulse
+            (N m s), delivered over one control step as ``magnitude / dt``.
+        start: time (s) at which it begins; a whole number of control steps is used.
+        duration: step length (s); ignored for an impulse.
+        magnitude and start may each be ``(low, high)``: drawn uniformly every episode
+        from the wrapper's seeded generator.
+
+    The torque is a generalised force on the joint coordinate (as the double_pendulum
+    benchmark applies its perturbation torques); on joint 2 it acts between the links,
+    so it leaves the total angular momentum about the base unchanged.
+    """
+
+    key = "disturbance"
+
+    def __init__(
+        self,
+        env: gym.Env,
+        joint: int = 2,
+        magnitude: float | tuple[float, float] = 0.0,
+        start: float | tuple[float, float] = 0.0,
+        duration: float | None = None,
+        kind: str = "step",
+    ) -> None:
+        super().__init__(env)
+        if joint not in (1, 2) or isinstance(joint, bool):
+            raise ValueError(f"disturbance joint must be 1 or 2, got {joint!r}")
+        if kind not in ("step", "impulse"):
+            raise ValueError(f"disturbance kind must be 'step' or 'impulse', got {kind!r}")
+        self.joint, self.kind = int(joint), kind
+        self.magnitude = self._range("magnitude", magnitude, -math.inf)
+        self.start = self._range("start (s)", start, 0.0)
+        if duration is not None:
+            _check_number("duration (s)", duration, 0.0, low_open=True)
+        self.duration = None if duration is None else float(duration)
+        self._episode_magnitude, self._start_step, self._n_steps, self._k = 0.0, 0, 0, 0
+
+    @staticmethod
+    def _range(name: str, value: Any, low: float) -> tuple[float, float]:
+        pair = tuple(value) if isinstance(value, (tuple, list)) else (value, value)
+        if len(pair) != 2:
+            raise ValueError(f"disturbance {name} must be a number or (low, high), got {value!r}")
+        lo, hi = (_check_number(f"disturbance {name}", v, low) for v in pair)
+        if hi < lo:
+            raise ValueError(f"disturbance {name} needs low <= high, got {value!r}")
+        return lo, hi
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
+        rng = self._reseed(seed)
+        draw = [float(rng.uniform(lo, hi)) if hi > lo else lo for lo, hi in (self.magnitude, self.start)]
+        self._episode_magnitude = draw[0]
+        dt = self.base.dt
+        self._start_step = round(draw[1] / dt)
+        if self.kind == "impulse":
+            self._n_steps = 1
+        else:
+            self._n_steps = 2**62 if self.duration is None else max(1, round(self.duration / dt))
+        self._k = 0
+        self.base.set_external_torque()
+        obs, info = self.env.reset(seed=seed, options=options)
+        return obs, self._info(info, 0.0)
+
+    def _torque_now(self) -> float:
+        if not self._start_step <= self._k < self._start_step + self._n_steps:
+            return 0.0
+        return self._episode_magnitude / self.base.dt if self.kind == "impulse" else self._episode_magnitude
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        torque = self._torque_now()
+        if self.joint == 1:
+            self.base.set_external_torque(torque, 0.0)
+        else:
+            self.base.set_external_torque(0.0, torque)
+        try:
+            obs, reward, terminated, truncated, info = self.env.step(action)
+        finally:
+            self.base.set_external_torque()  # never leak into a step this wrapper did not schedule
+        self._k += 1
+        return obs, reward, terminated, truncated, self._info(info, torque)
+
+    def _info(self, info: dict[str, Any], torque: float) -> dict[str, Any]:
+        return self._report(
+            info,
+            {
+                "joint": self.joint,
+                "kind": self.kind,
+                "torque": torque,
+                "magnitude": self._episode_magnitude,
+                "start": self._start_step * self.base.dt,
+            },
+        )
+
+
+def apply_perturbations(
+    env: gym.Env,
+    *,
+    scales: Mapping[str, float | tuple[float, float]] | None = None,
+    values: Mapping[str, float | tuple[float, float]] | None = None,
+    angle_sigma: float = 0.0,
+    speed_sigma: float = 0.0,
+    torque_sigma: float = 0.0,
+    time_constant: float | None = None,
+    responsiveness: float | None = None,
+    action_delay: int = 0,
+    observation_delay: int = 0,
+    disturbance: Mapping[str, Any] | None = None,
+) -> gym.Env:
+    """Wrap ``env`` with the perturbations asked for, in the order of a real loop; none asked for: ``env`` itself.
+
+    Innermost first: the plant (:class:`DomainRandomization`, :class:`Disturbance`), the
+    actuator (:class:`ActuatorLag`, then :class:`ActionNoise`, then the transport delay
+    :class:`ActionDelay`), the sensor (:class:`ObservationNoise`, then
+    :class:`ObservationDelay`). ``disturbance`` holds :class:`Disturbance`'s arguments.
+    """
+    if scales or values:
+        env = DomainRandomization(env, scales=scales, values=values)
+    if disturbance:
+        env = Disturbance(env, **dict(disturbance))
+    if time_constant is not None or responsiveness is not None:
+        env = ActuatorLag(env, time_constant=time_constant, responsiveness=responsiveness)
+    if torque_sigma:
+        env = ActionNoise(env, torque_sigma)
+    if action_delay:
+        env = ActionDelay(env, action_delay)
+    if angle_sigma or speed_sigma:
+        env = ObservationNoise(env, angle_sigma, speed_sigma)
+    if observation_delay:
+        env = ObservationDelay(env, observation_delay)
+    return env
