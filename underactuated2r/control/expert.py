@@ -146,7 +146,32 @@ class SteeringExpert(Controller):
     @property
     def H_estimate(self) -> float:
         """The ``H`` the next plan will use (the nominal one when identification is off)."""
-        return self.estimator.estimate if self.identify else self.params.H
+        if not self.identify:
+            return self.params.H
+        # Clamped as well as guarded at each cycle start (_guard_estimate): a plan is never made on an absurd H.
+        low, high = (factor * self.params.H for factor in self.estimator.bounds)
+        H = self.estimator.estimate
+        return min(max(H, low), high) if math.isfinite(H) else self.params.H
+
+    def predict(
+        self,
+        observation: Any,
+        state: Any = None,
+        episode_start: Any = None,
+        deterministic: bool = True,
+    ) -> tuple[NDArray[np.float32], Any]:
+        """SB3's ``predict``; every fault is also appended to ``diagnostics["faults"]`` with its time."""
+        action, state = super().predict(observation, state, episode_start, deterministic)
+        obs = np.asarray(observation, dtype=np.float64)
+        if not np.all(np.isfinite(obs)):
+            # The base class held still; this cycle's record now has a gap, so it must not feed the identification.
+            self.diagnostics["nonfinite_observations"] += 1
+            self._cycle_corrupted = True
+        fault = self.diagnostics["last_fault"]
+        faults = self.diagnostics["faults"]
+        if fault and (not faults or faults[-1][1] != fault) and len(faults) < 100:
+            faults.append(((self.step_count - 1) * self.dt, fault))
+        return action, state
 
     def reset(self) -> None:
         super().reset()
@@ -163,12 +188,16 @@ class SteeringExpert(Controller):
         self._brake_left = 0
         self._last_start_error = math.inf
         self._stop_correcting = False
+        self._cycle_corrupted = False
         self.diagnostics = {
             "mode": "idle",
             "cycles": [],
             "clipped_steps": 0,
             "planner_failures": 0,
+            "H_fallbacks": 0,
+            "nonfinite_observations": 0,
             "last_fault": "",
+            "faults": [],
             "H_estimate": self.params.H,
         }
 
@@ -178,7 +207,7 @@ class SteeringExpert(Controller):
         """The model the next plan uses: nominal, or with the identified ``H`` (and inertias)."""
         if not self.identify:
             return self.params
-        H = self.estimator.estimate
+        H = self.H_estimate
         inertias = self.inertia_estimator.estimate
         if inertias is not None:
             return with_inertias(self.params, H, float(inertias[0]), float(inertias[1]))
@@ -227,7 +256,21 @@ class SteeringExpert(Controller):
                 return True
         return self._stop_correcting
 
+    def _guard_estimate(self) -> None:
+        """A diverged or corrupted estimate of ``H`` goes back to nominal, and the diagnostics say so."""
+        if not self.identify or self.estimator.in_bounds(self.estimator.estimate):
+            return
+        low, high = (factor * self.params.H for factor in self.estimator.bounds)
+        bad = self.estimator.estimate
+        self.estimator.reset()
+        self.inertia_estimator.reset()
+        self.diagnostics["H_fallbacks"] += 1
+        self.diagnostics["last_fault"] = (
+            f"H estimate {bad:.4g} outside [{low:.4g}, {high:.4g}]: back to nominal H = {self.params.H:.4g}"
+        )
+
     def _start_cycle(self, state: FloatArray, target: FloatArray) -> float:
+        self._guard_estimate()
         H = self.H_estimate
         model = self.model()
         plan = self.planner.plan(state, target, model=model)
@@ -258,6 +301,7 @@ class SteeringExpert(Controller):
             model, plan.states, plan.torques, self.dt, self.planner.config.substeps, self.tracking
         )
         self._plan, self._k, self._cycle_states, self._cycle_torques = plan, 0, [], []
+        self._cycle_corrupted = False
         self._cycle_start_error = record["start_error"]
         self.diagnostics["mode"] = "steer"
         return self._track(state)
@@ -280,13 +324,17 @@ class SteeringExpert(Controller):
         record["end_error"] = end_error
         record["end_speed"] = float(np.max(np.abs(state[2:])))
         record["end_deviation"] = float(np.max(np.abs(state_deviation(state, plan.states[-1]))))
-        if self.identify:
+        if self.identify and self._cycle_corrupted:
+            self.diagnostics["last_fault"] = "cycle had non-finite observations: not used for identification"
+        elif self.identify:
             if measured.shape == plan.states.shape:
                 self.estimator.update(measured, self.dt, plan.states, record["H_used"])
             else:
                 self.estimator.update(measured, self.dt)
             if len(self._cycle_torques) == measured.shape[0] - 1:
                 self.inertia_estimator.update(measured, self._cycle_torques, self.dt, self.estimator.estimate)
+            if self.estimator.fell_back:
+                self.diagnostics["H_fallbacks"] += 1
             for estimator in (self.estimator, self.inertia_estimator):
                 if estimator.last_fault:
                     self.diagnostics["last_fault"] = estimator.last_fault

@@ -50,6 +50,7 @@ class HEstimator:
         if not 0 < bounds[0] < 1 < bounds[1]:
             raise ValueError(f"bounds must satisfy 0 < low < 1 < high, got {bounds!r}")
         self.nominal, self.bounds, self.min_excitation = float(nominal), bounds, float(min_excitation)
+        self.fell_back = False
         self.reset()
 
     def reset(self) -> None:
@@ -72,7 +73,10 @@ class HEstimator:
         ``H`` is ``reference_H``, the quadrature bias of the fit is measured on the plan and
         removed: at 100 Hz the integrand is sharp enough that Simpson's rule alone leaves a
         bias of a few 1e-4, which is the whole error budget when the model is right.
+
+        ``fell_back`` tells whether this update rejected the cycle and returned to nominal.
         """
+        self.fell_back = False
         try:
             y, g = integral_regressors(states, dt)
             bias = 0.0
@@ -91,6 +95,7 @@ class HEstimator:
         if not low <= cycle_fit <= high:
             # A fit this far off means the data are not what the model assumes: distrust it all.
             self.reset()
+            self.fell_back = True
             self.last_fault = f"H fit {cycle_fit:.4g} outside [{low:.4g}, {high:.4g}]: back to nominal"
             return self.estimate
         # Cycles are weighted by their excitation, as in one least-squares fit over all of them.
@@ -99,6 +104,10 @@ class HEstimator:
         self.cycles += 1
         self.estimate = self._gy / self._gg
         return self.estimate
+
+    def in_bounds(self, H: float) -> bool:
+        """Whether ``H`` is finite and inside ``bounds`` times the nominal value."""
+        return math.isfinite(H) and self.bounds[0] * self.nominal <= H <= self.bounds[1] * self.nominal
 
 
 def momentum_regressors(states: ArrayLike, torques: ArrayLike, dt: float, H: float) -> tuple[FloatArray, FloatArray]:
