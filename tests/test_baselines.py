@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import subprocess
 import sys
 from pathlib import Path
@@ -50,7 +51,9 @@ def test_training_resumes_from_the_latest_checkpoint(tmp_path: Path) -> None:
 
 
 def test_rl_zoo3_entry_point_trains(tmp_path: Path) -> None:
-    pytest.importorskip("rl_zoo3")
+    # Only look rl_zoo3 up: importing it would patch gymnasium's TimeLimit for the rest of the session.
+    if importlib.util.find_spec("rl_zoo3") is None:
+        pytest.skip("rl_zoo3 is not installed")
     cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", "sac", "--env", "Underactuated2R-v0"]
     cmd += ["--gym-packages", "underactuated2r", "--conf-file", str(ROOT / "baselines/hyperparams/sac.yml")]
     cmd += ["-n", "200", "--log-folder", str(tmp_path), "--eval-freq", "-1", "--seed", "0"]
