@@ -32,6 +32,7 @@ import underactuated2r  # noqa: F401  (registers the env)
 from underactuated2r import ENV_ID, SteeringExpert
 from underactuated2r.evaluation import EvaluationResult, evaluate_policy
 from underactuated2r.model import ArmParameters
+from underactuated2r.plotting import plot_trajectory
 from underactuated2r.tasks import EVALUATION_SEED, Task, paper_cases, random_suite
 
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -102,32 +103,7 @@ def write_csv(path: Path, rows: list[dict[str, Any]], meta: dict[str, str]) -> N
 
 
 def plot_case(record: Any, path: Path, title: str) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    t, x, tau = record.times, record.states, record.torques
-    target = np.asarray(record.task.target)
-    e = (target - x[:, :2] + np.pi) % (2 * np.pi) - np.pi
-    acc = np.diff(x[:, 2:], axis=0) / np.diff(t)[:, None]
-    fig, axes = plt.subplots(4, 1, figsize=(7, 9), sharex=True)
-    for i, label in enumerate(("joint 1", "joint 2")):
-        axes[0].plot(t, e[:, i], label=label)
-        axes[1].plot(t, x[:, 2 + i], label=label)
-        axes[2].plot(t[:-1], acc[:, i], label=label)
-    axes[3].step(t[:-1], tau, where="post", color="k")
-    for ax, ylabel in zip(
-        axes, ("error e_i (rad)", "speed (rad/s)", "acceleration (rad/s²)", "torque τ (N m)"), strict=True
-    ):
-        ax.set_ylabel(ylabel)
-        ax.grid(alpha=0.3)
-    axes[0].legend()
-    axes[-1].set_xlabel("time (s)")
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    plot_trajectory(record.times, record.states, record.torques, record.task.target, path, title=title)
 
 
 def fmt(v: float, spec: str = ".3g") -> str:

@@ -25,6 +25,7 @@ import numpy as np
 import underactuated2r
 from underactuated2r.control.paper_scheme import PaperSchemeController
 from underactuated2r.evaluation import EvaluationResult, evaluate_policy
+from underactuated2r.plotting import PANELS, plot_trajectory
 from underactuated2r.tasks import paper_cases, random_suite
 
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -74,40 +75,11 @@ def summarize_suite(name: str, result: EvaluationResult) -> dict[str, Any]:
 
 
 def plot_case(record: Any, path: Path, title: str, window: float | None = None) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    t, x, tau = record.times, record.states, record.torques
-    target = np.asarray(record.task.target)
-    err = (target - x[:, :2] + np.pi) % (2 * np.pi) - np.pi
-    acc = np.gradient(x[:, 2:], t, axis=0)
-    if window is not None:
-        keep = t <= window
-        t, x, err, acc = t[keep], x[keep], err[keep], acc[keep]
-        tau = tau[: max(keep.sum() - 1, 1)]
-    fig, axes = plt.subplots(4 if window is None else 2, 1, figsize=(6.5, 8 if window is None else 4.5), sharex=True)
-    panels = [] if window is not None else [("(a) position errors (rad)", err, ("e1", "e2"))]
-    panels += [
-        ("joint speeds (rad/s)", x[:, 2:], ("dtheta1", "dtheta2")),
-        ("joint accelerations (rad/s^2)", acc, ("ddtheta1", "ddtheta2")),
-    ]
-    for ax, (label, data, names) in zip(axes, panels, strict=False):
-        for k, nm in enumerate(names):
-            ax.plot(t, data[:, k], label=nm, lw=1.2, ls="-" if k == 0 else "--")
-        ax.set_ylabel(label, fontsize=8)
-        ax.legend(fontsize=7, loc="upper right")
-        ax.grid(alpha=0.3)
-    if window is None:
-        axes[3].step(record.times[:-1], record.torques, where="post", lw=1.0, label="tau")
-        axes[3].set_ylabel("(d) joint torque (N m)", fontsize=8)
-        axes[3].grid(alpha=0.3)
-    axes[-1].set_xlabel("time (s)")
-    fig.suptitle(title, fontsize=9)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    # Figs. 2-4 show all four panels over the episode; Fig. 5 zooms on speeds and accelerations.
+    panels = PANELS if window is None else ("speed", "acceleration")
+    plot_trajectory(
+        record.times, record.states, record.torques, record.task.target, path, title=title, window=window, panels=panels
+    )
 
 
 def expert_factory() -> Any:
