@@ -1,8 +1,8 @@
 # rl-baselines3-zoo format: SAC with HerReplayBuffer on the goal-conditioned (Dict) env.
 # Train with: python -m rl_zoo3.train --algo sac --env Underactuated2RGoal-v0 --gym-packages underactuated2r --conf-file baselines/hyperparams/her.yml
-# Budget: 2e5 env steps (about 30 CPU-minutes here).
+# Budget: 1e5 env steps (about 12-15 CPU-minutes here).
 Underactuated2RGoal-v0:
-  n_timesteps: !!float 2e5
+  n_timesteps: !!float 1e5
   policy: 'MultiInputPolicy'
   learning_rate: !!float 7.3e-4
   buffer_size: 300000

@@ -1,6 +1,6 @@
 # rl-baselines3-zoo format, keyed by env id. Budget: 2e5 env steps (about 20 CPU-minutes here).
 Underactuated2R-v0:
-  n_timesteps: !!float 2e5
+  n_timesteps: !!float 1e5
   policy: 'MlpPolicy'
   learning_rate: !!float 1e-3
   buffer_size: 300000

@@ -1,6 +1,6 @@
 # rl-baselines3-zoo format, keyed by env id. Budget: 1.5e5 env steps (about 30 CPU-minutes here).
 Underactuated2R-v0:
-  n_timesteps: !!float 1.5e5
+  n_timesteps: !!float 1e5
   policy: 'MlpPolicy'
   learning_rate: !!float 7.3e-4
   buffer_size: 300000
