@@ -672,3 +672,36 @@ def step_generalized_into(
 ) -> None:
     """Unchecked :func:`step_generalized` for the env, like :func:`step_into`."""
     _rk4_generalized_single(coefficients, state, tau1, tau2, dt, substeps, out)
+
+
+# Appended for issue 8: RK4 is explicit, so friction that is too stiff for the substep makes it
+# blow up. Reject such a combination up front instead of producing NaN mid-episode.
+RK4_STIFFNESS_LIMIT = 2.5  # |h lambda| on the negative real axis; RK4's stability boundary is 2.785
+
+
+def friction_stiffness(params: ArmParameters, dt: float, substeps: int) -> float:
+    """``h * lambda_max`` of the joint friction (``h = dt / substeps``): the fastest decay per RK4 substep.
+
+    The friction's decay rates are the eigenvalues of ``M(theta2)^-1 diag(b1, b2 + coulomb2 /
+    coulomb_velocity)`` (the tanh's slope at rest); they are bounded by its trace
+    ``(b1 m22 + beta2 m11) / det M``, maximised here over ``theta2``. It is not the passive
+    link's own ``1 / m22``: with joint 1 free to recoil, the relative motion is lighter.
+    """
+    a, b, d = params.coefficients()[[_A, _B, _D]]
+    c = np.linspace(-1.0, 1.0, 201)
+    m11, m12 = a + 2.0 * b * c, d + b * c
+    det = m11 * d - m12 * m12
+    beta2 = params.b2 + params.coulomb2 / params.coulomb_velocity
+    return float(dt / substeps * np.max((params.b1 * d + beta2 * m11) / det))
+
+
+def validate_friction_stiffness(params: ArmParameters, dt: float, substeps: int) -> None:
+    """``ValueError`` when the friction is too stiff for RK4 at this ``dt`` and ``substeps``."""
+    value = friction_stiffness(params, dt, substeps)
+    if value > RK4_STIFFNESS_LIMIT:
+        needed = math.ceil(substeps * value / RK4_STIFFNESS_LIMIT)
+        raise ValueError(
+            f"joint friction (b1, b2, coulomb2/coulomb_velocity) is too stiff for RK4 at dt/substeps = "
+            f"{dt / substeps:.3g} s: h*lambda = {value:.3g} must be <= {RK4_STIFFNESS_LIMIT}; "
+            f"use substeps >= {needed} or less friction"
+        )

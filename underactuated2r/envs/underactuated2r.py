@@ -154,6 +154,7 @@ class Underactuated2REnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             raise ValueError(f"params must be an ArmParameters, got {type(params).__name__}")
         self.params = (params or ArmParameters()).replace(**physical_parameters)
         model.validate_integration(dt, substeps)
+        model.validate_friction_stiffness(self.params, dt, substeps)
         self.dt, self.substeps = float(dt), int(substeps)
         _check_positive("torque_limit", torque_limit)
         self.torque_limit = float(torque_limit)
@@ -299,6 +300,7 @@ class Underactuated2REnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         """Replace the plant's physical parameters (domain randomisation); takes effect at the next step."""
         if not isinstance(params, ArmParameters):
             raise ValueError(f"params must be an ArmParameters, got {type(params).__name__}")
+        model.validate_friction_stiffness(params, self.dt, self.substeps)
         self.params = params
         self._coefficients = params.coefficients()
         if self._renderer is not None:  # the drawing uses the link lengths
