@@ -1,4 +1,4 @@
-# rl-baselines3-zoo format, keyed by env id. Budget: 1e6 env steps (about 10-15 CPU-minutes here).
+# rl-baselines3-zoo format, keyed by env id. Budget: 1e6 env steps (about 5-10 CPU-minutes here).
 Underactuated2R-v0:
   n_envs: 8
   n_timesteps: !!float 1e6

@@ -1,4 +1,4 @@
-# rl-baselines3-zoo format, keyed by env id. Budget: 2e5 env steps (about 20-30 CPU-minutes here).
+# rl-baselines3-zoo format, keyed by env id. Budget: 1e5 env steps (about 11-15 CPU-minutes here).
 Underactuated2R-v0:
   n_timesteps: !!float 1e5
   policy: 'MlpPolicy'
