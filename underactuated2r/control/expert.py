@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from underactuated2r.control.base import Controller
+from underactuated2r.control.base import OBSERVATION_DIM, Controller
 from underactuated2r.control.identification import HEstimator, InertiaEstimator
 from underactuated2r.control.planner import (
     CyclePlan,
@@ -161,6 +161,12 @@ class SteeringExpert(Controller):
         deterministic: bool = True,
     ) -> tuple[NDArray[np.float32], Any]:
         """SB3's ``predict``; every fault is also appended to ``diagnostics["faults"]`` with its time."""
+        shape = np.shape(observation)
+        if shape not in ((OBSERVATION_DIM,), (1, OBSERVATION_DIM)) and not (
+            len(shape) == 2 and shape[1] == OBSERVATION_DIM
+        ):
+            # Checked here so that the message names the shape as given, e.g. a transposed (12, 1).
+            raise ValueError(f"observation must have shape ({OBSERVATION_DIM},) or (1, {OBSERVATION_DIM}), got {shape}")
         action, state = super().predict(observation, state, episode_start, deterministic)
         obs = np.asarray(observation, dtype=np.float64)
         if not np.all(np.isfinite(obs)):
