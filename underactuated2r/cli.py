@@ -556,7 +556,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     if argv[:1] == ["analyze"]:
         from underactuated2r.analysis.report import main as analyze_main
 
-        return analyze_main(argv[1:])
+        try:
+            return int(analyze_main(argv[1:]) or 0)
+        except SystemExit as exc:  # its own argparse: --help (0) or a bad argument (2)
+            return int(exc.code or 0) if not isinstance(exc.code, str) else 2
     if argv[:1] == ["benchmark"]:
         return run_benchmark(argv[1:])
     parser = build_parser()
