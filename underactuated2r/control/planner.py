@@ -110,10 +110,10 @@ class PlannerConfig:
     max_iterations: int = 40
     coarse_steps: int = 60
     coarse_tolerance: float = 1e-5
-    polish_count: int = 2
+    polish_count: int = 4
     n_random: int = 24
     random_scale: tuple[float, float] = (20.0, 600.0)
-    library_candidates: int = 4
+    library_candidates: int = 6
 
     def __post_init__(self) -> None:
         if not 4 <= self.n_basis <= 16:
