@@ -1,0 +1,353 @@
+"""Robustness benchmark (issue 8): one perturbation at a time, in the manner of double_pendulum's.
+
+Usage::
+
+    .venv/bin/python benchmarks/robustness.py            # full grids, 3 paper cases + 12 random tasks
+    .venv/bin/python benchmarks/robustness.py --quick    # grid end points only, 3 paper cases + 2 random tasks
+
+For every category (model mismatch in m2, l1, lc2 and I2; measurement noise; torque
+noise; actuator lag; action delay; viscous and Coulomb friction on the passive joint),
+each grid point runs every controller on the same seeded task suite (the paper's three
+cases and ``random_suite(n, seed=10_003)``: evaluation seeds) through the shared
+harness, and reports the success fraction and the median final error. Episode ``i`` is
+reset with seed ``10_000 + i``, which also seeds the noise of the perturbation
+wrappers, so every controller meets the same noise. The controllers always keep the
+nominal model: a perturbation is what they are not told about.
+
+The robustness score of a controller is the mean over categories of its mean success
+fraction over that category's grid.
+
+Rows: the reference expert with and without H identification, the paper's scheme (as
+printed) and, when ``baselines/models/<algo>/seed<k>/model.zip`` exist, the best seed of
+each algorithm by its last training-time evaluation (development seeds, never these).
+
+Writes ``benchmarks/results/robustness.md``, ``.csv``, ``.json`` and ``.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+import underactuated2r  # noqa: F401  (registers the env)
+from underactuated2r import ENV_ID, SteeringExpert
+from underactuated2r.control import PaperSchemeController
+from underactuated2r.envs.perturbations import apply_perturbations
+from underactuated2r.evaluation import evaluate_policy
+from underactuated2r.model import ArmParameters
+from underactuated2r.tasks import EVALUATION_SEED, Task, paper_cases, random_suite
+
+from common import RESULTS, write_results
+
+ROOT = Path(__file__).resolve().parents[1]
+MODELS = ROOT / "baselines" / "models"
+NOMINAL = ArmParameters()
+SUITE_SEED = 10_003
+
+
+@dataclass(frozen=True)
+class Point:
+    """One grid point: plant scale factors, env kwargs (friction) and wrapper kwargs."""
+
+    scales: dict[str, float] = field(default_factory=dict)
+    env_kwargs: dict[str, float] = field(default_factory=dict)
+    wrappers: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def nominal(self) -> bool:
+        return (
+            all(v == 1.0 for v in self.scales.values())
+            and not any(self.env_kwargs.values())
+            and not any(v for v in self.wrappers.values() if v is not None)
+        )
+
+    def make_env(self) -> gym.Env:
+        env = gym.make(ENV_ID, params=NOMINAL.scaled(**self.scales), **self.env_kwargs)
+        return apply_perturbations(env, **self.wrappers)
+
+
+@dataclass(frozen=True)
+class Category:
+    name: str
+    label: str  # x-axis label of the plot
+    values: tuple[float, ...]
+    point: Callable[[float], Point]
+
+
+def categories(quick: bool = False) -> list[Category]:
+    def pick(values: tuple[float, ...]) -> tuple[float, ...]:
+        # The quick grid keeps the nominal point and the far end, so its numbers are a subset of the full run's.
+        return (values[0], values[-1]) if quick else values
+
+    factors = (0.75, 0.875, 1.0, 1.125, 1.25)
+    quick_factors = (0.75, 1.0, 1.25)
+    out = [
+        Category(f"mismatch {name}", f"{name} scale factor (plant / model)", quick_factors if quick else factors,
+                 lambda v, name=name: Point(scales={name: v}))
+        for name in ("m2", "l1", "lc2", "I2")
+    ]  # fmt: skip
+    out += [
+        Category(
+            "measurement noise",
+            "σ of the angles (rad); speeds get 10 σ (rad/s)",
+            pick((0.0, 1e-4, 1e-3, 1e-2)),
+            lambda v: Point(wrappers={"angle_sigma": v, "speed_sigma": 10.0 * v}),
+        ),
+        Category("torque noise", "torque noise σ (N m)", pick((0.0, 0.01, 0.05, 0.2)),
+                 lambda v: Point(wrappers={"torque_sigma": v})),
+        Category("actuator lag", "first-order time constant (s)", pick((0.0, 0.01, 0.03, 0.1)),
+                 lambda v: Point(wrappers={"time_constant": v or None})),
+        Category("action delay", "delay (control steps of 10 ms)", pick((0, 1, 2, 3, 4, 5)),
+                 lambda v: Point(wrappers={"action_delay": int(v)})),
+        Category("viscous friction", "passive-joint b2 (N m s/rad)", pick((0.0, 1e-4, 1e-3, 1e-2)),
+                 lambda v: Point(env_kwargs={"b2": v})),
+        Category("Coulomb friction", "passive-joint coulomb2 (N m)", pick((0.0, 1e-4, 1e-3, 1e-2)),
+                 lambda v: Point(env_kwargs={"coulomb2": v})),
+    ]  # fmt: skip
+    return out
+
+
+def suite(n_random: int) -> list[Task]:
+    return paper_cases() + (random_suite(n_random, SUITE_SEED) if n_random else [])
+
+
+# ------------------------------------------------------------------------------ controllers
+
+
+def expert(identify: bool) -> Callable[[gym.Env], Any]:
+    return lambda env: SteeringExpert.from_env(env, params=NOMINAL, identify=identify)
+
+
+def paper_scheme(env: gym.Env) -> Any:
+    return PaperSchemeController.from_env(env, params=NOMINAL)
+
+
+def last_evaluation(folder: Path) -> tuple[float, float]:
+    """``(success_rate, -final_error_median)`` of the last training-time evaluation (development seeds)."""
+    path = folder / "evaluations.csv"
+    if not path.is_file():
+        return (-math.inf, -math.inf)
+    with path.open() as handle:
+        rows = list(csv.DictReader(handle))
+    if not rows:
+        return (-math.inf, -math.inf)
+    last = rows[-1]
+
+    def value(key: str, sign: float = 1.0) -> float:
+        v = float(last.get(key) or "nan")
+        return -math.inf if math.isnan(v) else sign * v
+
+    return (value("success_rate"), value("final_error_median", -1.0))
+
+
+def discover_agents(models: Path = MODELS) -> dict[str, Path]:
+    """The best seed of each algorithm: ``name -> agent folder``; empty when none are trained yet."""
+    best: dict[str, tuple[tuple[float, float], Path]] = {}
+    for model_zip in sorted(models.glob("*/seed*/model.zip")):
+        folder = model_zip.parent
+        algo = folder.parent.name
+        score = last_evaluation(folder)
+        if algo not in best or score > best[algo][0]:
+            best[algo] = (score, folder)
+    return {f"{algo.upper()} ({folder.name})": folder for algo, (_, folder) in sorted(best.items())}
+
+
+def controllers(include_agents: bool = True) -> dict[str, Any]:
+    out: dict[str, Any] = {
+        "expert (H identification)": expert(True),
+        "expert (no identification)": expert(False),
+        "paper scheme (printed)": paper_scheme,
+    }
+    if include_agents:
+        from underactuated2r.evaluation.agents import SB3Agent
+
+        for name, folder in discover_agents().items():
+            try:
+                agent = SB3Agent.load(folder)
+            except Exception as exc:  # a half-written or incompatible model must not stop the benchmark
+                print(f"skipping {name}: {type(exc).__name__}: {exc}", file=sys.stderr)
+                continue
+            if agent.env_id != ENV_ID or agent.env_kwargs:
+                print(
+                    f"skipping {name}: trained on {agent.env_id} {agent.env_kwargs}, not the default env",
+                    file=sys.stderr,
+                )
+                continue
+            out[name] = agent
+    return out
+
+
+# ------------------------------------------------------------------------------ running
+
+
+def evaluate_point(policy: Any, point: Point, tasks: Sequence[Task], seed: int = EVALUATION_SEED) -> dict[str, float]:
+    started = time.perf_counter()
+    result = evaluate_policy(policy, tasks, env_factory=lambda i, task: point.make_env(), seed=seed)
+    summary = result.summary
+    return {
+        "success": summary["success_rate"],
+        "final_error_median": summary["final_error_median"],
+        "convergence_time_median": summary["convergence_time_median"],
+        "wall_s": time.perf_counter() - started,
+    }
+
+
+def run(
+    cats: Sequence[Category], tasks: Sequence[Task], policies: dict[str, Any], progress: bool = True
+) -> list[dict[str, Any]]:
+    """One row per (controller, category, grid value). The nominal point is run once per controller and shared."""
+    rows: list[dict[str, Any]] = []
+    for name, policy in policies.items():
+        nominal: dict[str, float] | None = None
+        for cat in cats:
+            for value in cat.values:
+                point = cat.point(value)
+                if point.nominal and nominal is not None:
+                    metrics = dict(nominal, wall_s=0.0)
+                else:
+                    metrics = evaluate_point(policy, point, tasks)
+                    if point.nominal:
+                        nominal = metrics
+                rows.append({"controller": name, "category": cat.name, "value": value, "n": len(tasks), **metrics})
+                if progress:
+                    print(
+                        f"{name:28s} {cat.name:18s} {value:<8g} success {metrics['success']:.2f} "
+                        f"final error {metrics['final_error_median']:.2e} ({metrics['wall_s']:.1f} s)",
+                        flush=True,
+                    )
+    return rows
+
+
+def scores(rows: Sequence[dict[str, Any]]) -> dict[str, dict[str, float]]:
+    """Per controller: the mean success over each category's grid, and their mean (the robustness score)."""
+    out: dict[str, dict[str, float]] = {}
+    for name in dict.fromkeys(r["controller"] for r in rows):
+        per_category: dict[str, list[float]] = {}
+        for r in rows:
+            if r["controller"] == name:
+                per_category.setdefault(r["category"], []).append(r["success"])
+        means = {cat: float(np.mean(v)) for cat, v in per_category.items()}
+        out[name] = {**means, "score": float(np.mean(list(means.values())))}
+    return out
+
+
+# ------------------------------------------------------------------------------ output
+
+
+def fmt(v: float, spec: str) -> str:
+    return "—" if v is None or (isinstance(v, float) and math.isnan(v)) else format(v, spec)
+
+
+def markdown(
+    rows: list[dict[str, Any]], cats: Sequence[Category], tasks: Sequence[Task], wall: float, quick: bool
+) -> str:
+    names = list(dict.fromkeys(r["controller"] for r in rows))
+    score = scores(rows)
+    lines = [
+        "# Robustness benchmark (issue 8)",
+        "",
+        f"One perturbation at a time; {len(tasks)} tasks per grid point (the paper's 3 cases"
+        + (f" + `random_suite({len(tasks) - 3}, seed={SUITE_SEED})`" if len(tasks) > 3 else "")
+        + f"), 10 s episodes, episode i reset with seed {EVALUATION_SEED} + i (which also seeds the noise)."
+        f" Success: |e| ≤ 0.01 rad and |θ̇| ≤ 0.05 rad/s held to the end. Controllers keep the nominal model."
+        f" Wall time {wall / 60:.1f} min{' (--quick)' if quick else ''}.",
+        "",
+        "## Robustness score (mean over categories of the mean success over each grid)",
+        "",
+        "| controller | " + " | ".join(c.name for c in cats) + " | **score** |",
+        "|---|" + "---:|" * (len(cats) + 1),
+    ]
+    for name in names:
+        cells = [fmt(score[name][c.name], ".2f") for c in cats]
+        lines.append(f"| {name} | " + " | ".join(cells) + f" | **{score[name]['score']:.2f}** |")
+    lines += ["", "## Per grid point: success fraction / median final error (rad)", ""]
+    for cat in cats:
+        lines += [
+            f"### {cat.name}: {cat.label}",
+            "",
+            "| controller | " + " | ".join(f"{v:g}" for v in cat.values) + " |",
+        ]
+        lines.append("|---|" + "---:|" * len(cat.values))
+        for name in names:
+            cells = []
+            for v in cat.values:
+                r = next(r for r in rows if r["controller"] == name and r["category"] == cat.name and r["value"] == v)
+                cells.append(f"{r['success']:.2f} / {fmt(r['final_error_median'], '.1e')}")
+            lines.append(f"| {name} | " + " | ".join(cells) + " |")
+        lines.append("")
+    lines += ["Plot: `robustness.png` (success fraction against each grid, one line per controller)."]
+    return "\n".join(lines)
+
+
+def plot(rows: list[dict[str, Any]], cats: Sequence[Category], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = list(dict.fromkeys(r["controller"] for r in rows))
+    ncols = 5
+    nrows = math.ceil(len(cats) / ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(3.2 * ncols, 2.8 * nrows), squeeze=False)
+    for ax, cat in zip(axes.flat, cats, strict=False):
+        for k, name in enumerate(names):
+            pts = [(r["value"], r["success"]) for r in rows if r["controller"] == name and r["category"] == cat.name]
+            xs = np.arange(len(pts))  # evenly spaced: the grids are log-like with a zero
+            ax.plot(xs, [p[1] for p in pts], marker="os^vDP"[k % 6], label=name)
+            ax.set_xticks(xs, [f"{p[0]:g}" for p in pts], fontsize=7)
+        ax.set_title(cat.name, fontsize=9)
+        ax.set_xlabel(cat.label, fontsize=7)
+        ax.set_ylim(-0.05, 1.05)
+        ax.grid(alpha=0.3)
+    for ax in axes.flat[len(cats) :]:
+        ax.axis("off")
+    axes[0, 0].set_ylabel("success fraction")
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=len(names), fontsize=8)
+    fig.tight_layout(rect=(0, 0.06, 1, 1))
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--quick", action="store_true", help="grid end points, 2 random tasks")
+    parser.add_argument("--n-random", type=int, default=None, help="random tasks besides the paper's 3 (default 12)")
+    parser.add_argument("--no-agents", action="store_true", help="skip trained RL agents")
+    parser.add_argument("--only", default=None, help="run only controllers whose name contains this")
+    args = parser.parse_args(argv)
+    n_random = args.n_random if args.n_random is not None else (2 if args.quick else 12)
+    cats, tasks = categories(args.quick), suite(n_random)
+    policies = controllers(include_agents=not args.no_agents)
+    if args.only:
+        policies = {k: v for k, v in policies.items() if args.only in k}
+    started = time.perf_counter()
+    rows = run(cats, tasks, policies)
+    wall = time.perf_counter() - started
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    with (RESULTS / "robustness.csv").open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    plot(rows, cats, RESULTS / "robustness.png")
+    write_results(
+        "robustness",
+        markdown(rows, cats, tasks, wall, args.quick),
+        {"rows": rows, "scores": scores(rows), "tasks": [t.name for t in tasks], "wall_s": wall},
+    )
+    print(f"wrote {RESULTS / 'robustness.md'} ({wall:.0f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
