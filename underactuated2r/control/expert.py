@@ -130,13 +130,7 @@ class SteeringExpert(Controller):
     @classmethod
     def from_env(cls, env: Any, **overrides: Any) -> SteeringExpert:
         """Build from the env's nominal parameters, ``dt``, torque limit and speed scale."""
-        base = env.unwrapped
-        kwargs: dict[str, Any] = {
-            "params": base.params,
-            "dt": base.dt,
-            "torque_limit": base.torque_limit,
-            "speed_scale": base.speed_scale,
-        }
+        kwargs = cls.settings_from_env(env)
         spec = getattr(env, "spec", None)
         if spec is not None and spec.max_episode_steps:
             kwargs["horizon_steps"] = int(spec.max_episode_steps)

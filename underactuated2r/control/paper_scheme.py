@@ -432,13 +432,7 @@ class PaperSchemeController(Controller):
 
     @classmethod
     def from_env(cls, env: Any, **overrides: Any) -> PaperSchemeController:
-        base = env.unwrapped
-        kwargs: dict[str, Any] = {
-            "params": base.params,
-            "dt": base.dt,
-            "torque_limit": base.torque_limit,
-            "speed_scale": base.speed_scale,
-        }
+        kwargs = cls.settings_from_env(env)
         kwargs.update(overrides)
         return cls(**kwargs)
 
