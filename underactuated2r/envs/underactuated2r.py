@@ -115,6 +115,15 @@ class Underactuated2REnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     * ``speed_scale`` (10 rad/s), ``max_speed`` (100 rad/s): observation scaling;
     * ``render_mode``: None, ``"rgb_array"`` or ``"human"`` (needs pygame).
 
+    ## Perturbations
+
+    Off by default. Model mismatch and passive-joint friction are the physical kwargs
+    above (``b2``, ``coulomb2``); the rest (domain randomisation, measurement and torque
+    noise, actuator lag, action and observation delay, disturbance torques on either
+    joint) are seeded wrappers in :mod:`underactuated2r.envs.perturbations`, which use
+    :meth:`set_params` and :meth:`set_external_torque`. Friction too stiff for RK4 at the
+    chosen ``dt`` / ``substeps`` raises ``ValueError``.
+
     ## Version History
 
     * v0: initial release.
