@@ -2,7 +2,7 @@
 
 Usage::
 
-    .venv/bin/python benchmarks/robustness.py            # full grids, 3 paper cases + 12 random tasks
+    .venv/bin/python benchmarks/robustness.py            # full grids, 3 paper cases + 7 random tasks
     .venv/bin/python benchmarks/robustness.py --quick    # grid end points only, 3 paper cases + 2 random tasks
 
 For every category (model mismatch in m2, l1, lc2 and I2; measurement noise; torque
@@ -249,7 +249,7 @@ def fmt(v: float, spec: str) -> str:
 
 
 def markdown(
-    rows: list[dict[str, Any]], cats: Sequence[Category], tasks: Sequence[Task], wall: float, quick: bool
+    rows: list[dict[str, Any]], cats: Sequence[Category], tasks: Sequence[Task], wall: float, cpu: float, quick: bool
 ) -> str:
     names = list(dict.fromkeys(r["controller"] for r in rows))
     score = scores(rows)
@@ -260,7 +260,8 @@ def markdown(
         + (f" + `random_suite({len(tasks) - 3}, seed={SUITE_SEED})`" if len(tasks) > 3 else "")
         + f"), 10 s episodes, episode i reset with seed {EVALUATION_SEED} + i (which also seeds the noise)."
         f" Success: |e| ≤ 0.01 rad and |θ̇| ≤ 0.05 rad/s held to the end. Controllers keep the nominal model."
-        f" Wall time {wall / 60:.1f} min{' (--quick)' if quick else ''}.",
+        f" Wall time {wall / 60:.1f} min, CPU time {cpu / 60:.1f} min{' (--quick)' if quick else ''}"
+        " (one process; the machine is shared, so wall time depends on its load).",
         "",
         "## Robustness score (mean over categories of the mean success over each grid)",
         "",
@@ -322,18 +323,18 @@ def plot(rows: list[dict[str, Any]], cats: Sequence[Category], path: Path) -> No
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--quick", action="store_true", help="grid end points, 2 random tasks")
-    parser.add_argument("--n-random", type=int, default=None, help="random tasks besides the paper's 3 (default 12)")
+    parser.add_argument("--n-random", type=int, default=None, help="random tasks besides the paper's 3 (default 7)")
     parser.add_argument("--no-agents", action="store_true", help="skip trained RL agents")
     parser.add_argument("--only", default=None, help="run only controllers whose name contains this")
     args = parser.parse_args(argv)
-    n_random = args.n_random if args.n_random is not None else (2 if args.quick else 12)
+    n_random = args.n_random if args.n_random is not None else (2 if args.quick else 7)
     cats, tasks = categories(args.quick), suite(n_random)
     policies = controllers(include_agents=not args.no_agents)
     if args.only:
         policies = {k: v for k, v in policies.items() if args.only in k}
-    started = time.perf_counter()
+    started, cpu_started = time.perf_counter(), time.process_time()
     rows = run(cats, tasks, policies)
-    wall = time.perf_counter() - started
+    wall, cpu = time.perf_counter() - started, time.process_time() - cpu_started
     RESULTS.mkdir(parents=True, exist_ok=True)
     with (RESULTS / "robustness.csv").open("w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
@@ -342,8 +343,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     plot(rows, cats, RESULTS / "robustness.png")
     write_results(
         "robustness",
-        markdown(rows, cats, tasks, wall, args.quick),
-        {"rows": rows, "scores": scores(rows), "tasks": [t.name for t in tasks], "wall_s": wall},
+        markdown(rows, cats, tasks, wall, cpu, args.quick),
+        {"rows": rows, "scores": scores(rows), "tasks": [t.name for t in tasks], "wall_s": wall, "cpu_s": cpu},
     )
     print(f"wrote {RESULTS / 'robustness.md'} ({wall:.0f} s)")
     return 0
