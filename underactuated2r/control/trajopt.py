@@ -67,7 +67,7 @@ def import_casadi() -> Any:
 # --------------------------------------------------------------------------------------
 
 
-def _params_key(params: ArmParameters | ArrayLike) -> tuple[float, ...]:
+def coefficient_key(params: ArmParameters | ArrayLike) -> tuple[float, ...]:
     """The packed constants (a, b, d, b1, b2, c2, v_c) as a hashable tuple."""
     packed = params.coefficients() if isinstance(params, ArmParameters) else np.asarray(params, dtype=np.float64)
     if packed.shape != (7,):
@@ -84,7 +84,7 @@ def casadi_accelerations(params: ArmParameters | ArrayLike, x: Any, tau: Any) ->
     so the agreement test compares two different derivations of the same equations.
     """
     ca = import_casadi()
-    a, b, d, b1, b2, c2, vc = _params_key(params)
+    a, b, d, b1, b2, c2, vc = coefficient_key(params)
     s, c = ca.sin(x[1]), ca.cos(x[1])
     dq1, dq2 = x[2], x[3]
     m11 = a + 2.0 * b * c
@@ -155,6 +155,8 @@ class SolverSettings:
         return {
             "ipopt.print_level": 0,
             "print_time": False,
+            # Random starts can integrate to NaN; IPOPT backtracks from those, so the warning is noise.
+            "show_eval_warnings": False,
             "ipopt.sb": "yes",
             "ipopt.max_iter": self.max_iter,
             "ipopt.tol": self.tol,
@@ -323,7 +325,7 @@ def solve_rest_to_rest(
     if X.shape != (n_intervals + 1, 4) or U.shape != (n_intervals,):
         raise ValueError(f"guess must have X of shape ({n_intervals + 1}, 4) and U of shape ({n_intervals},)")
     settings = settings or SolverSettings()
-    solver = _rest_to_rest_solver(_params_key(params), int(n_intervals), int(substeps), objective, settings)
+    solver = _rest_to_rest_solver(coefficient_key(params), int(n_intervals), int(substeps), objective, settings)
     n_x = 4 * (n_intervals + 1)
     inf = np.inf
     lbx = np.concatenate([np.full(n_x, -inf), np.full(n_intervals, -torque_limit), [lo]])
@@ -788,6 +790,7 @@ __all__ = [
     "casadi_accelerations",
     "casadi_dynamics",
     "casadi_step",
+    "coefficient_key",
     "import_casadi",
     "replay",
     "resample",
