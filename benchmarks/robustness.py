@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import json
 import math
 import sys
 import time
@@ -168,8 +169,14 @@ def controllers(include_agents: bool = True) -> dict[str, Any]:
         "expert (no identification)": expert(False),
         "paper scheme (printed)": paper_scheme,
     }
-    if include_agents:
+    if include_agents and discover_agents():
+        import torch
+
         from underactuated2r.evaluation.agents import SB3Agent
+
+        # One thread: per-step inference of a small MLP is all overhead, and on a shared 2-core machine a
+        # multi-threaded torch spins against the other jobs (measured: 73 ms/step with 2 threads, 0.8 with 1).
+        torch.set_num_threads(1)
 
         for name, folder in discover_agents().items():
             try:
@@ -329,13 +336,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     n_random = args.n_random if args.n_random is not None else (2 if args.quick else 7)
     cats, tasks = categories(args.quick), suite(n_random)
+    RESULTS.mkdir(parents=True, exist_ok=True)
     policies = controllers(include_agents=not args.no_agents)
     if args.only:
         policies = {k: v for k, v in policies.items() if args.only in k}
     started, cpu_started = time.perf_counter(), time.process_time()
-    rows = run(cats, tasks, policies)
+    rows: list[dict[str, Any]] = []
+    for name, policy in policies.items():
+        rows += run(cats, tasks, {name: policy})
+        # Saved after every controller, so an interrupted run keeps what it has measured.
+        (RESULTS / "robustness_partial.json").write_text(json.dumps(rows, indent=1, default=float))
     wall, cpu = time.perf_counter() - started, time.process_time() - cpu_started
-    RESULTS.mkdir(parents=True, exist_ok=True)
+    (RESULTS / "robustness_partial.json").unlink(missing_ok=True)
     with (RESULTS / "robustness.csv").open("w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
         writer.writeheader()
