@@ -116,6 +116,9 @@ class DomainRandomization(_Perturbation):
 
     Every corner of the ranges is checked to be a valid :class:`ArmParameters` at
     construction, so a reset never fails on a draw.
+
+    The drawn plant is the env's ``params``, so a controller built by ``from_env`` after
+    a reset would be told the truth: pass it the nominal model (``params=``) instead.
     """
 
     key = "domain_randomization"
