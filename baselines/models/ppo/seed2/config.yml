@@ -1,0 +1,37 @@
+algo: ppo
+env_id: Underactuated2R-v0
+env_kwargs: {}
+seed: 2
+n_envs: 8
+hyperparams_file: baselines/hyperparams/ppo.yml
+hyperparams:
+  n_envs: 8
+  n_timesteps: 1000000.0
+  policy: MlpPolicy
+  normalize: '{''norm_obs'': True, ''norm_reward'': True, ''gamma'': 0.995}'
+  n_steps: 512
+  batch_size: 256
+  gae_lambda: 0.95
+  gamma: 0.995
+  n_epochs: 10
+  ent_coef: 0.0
+  learning_rate: 0.0003
+  clip_range: 0.2
+  max_grad_norm: 0.5
+  use_sde: true
+  sde_sample_freq: 4
+  policy_kwargs: dict(log_std_init=-1.0, ortho_init=False, activation_fn=nn.Tanh,
+    net_arch=dict(pi=[256, 256], vf=[256, 256]))
+budget:
+  env_steps: 1003520
+  wall_time_s: 993.8
+final_dev_evaluation:
+  n: 10.0
+  success_rate: 0.0
+  convergence_time_median: .nan
+  convergence_time_p90: .nan
+  final_error_median: 1.0285052701433908
+  final_error_max: 2.3105865193347466
+  peak_torque_median: 5.0
+  effort_median: 98.41949372131458
+command: python /work/main/baselines/train.py --algo ppo --seed 2 --no-progress
