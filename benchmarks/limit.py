@@ -211,8 +211,10 @@ def main() -> None:
     else:
         md.append(
             f"| best RL agent (`{Path(rl[0]).parent.parent.name}/{Path(rl[0]).parent.name}`) convergence time "
-            f"median (s) | {fmt(med(col('rl_convergence_time', [0, 1, 2])))} | "
-            f"{fmt(med(col('rl_convergence_time', rand)))} |"
+            f"median (s), successes | {fmt(med(col('rl_convergence_time', [0, 1, 2])))}, "
+            f"{int(np.isfinite(col('rl_convergence_time', [0, 1, 2])).sum())}/3 | "
+            f"{fmt(med(col('rl_convergence_time', rand)))}, {int(np.isfinite(col('rl_convergence_time', rand)).sum())}"
+            f"/{n_random} |"
         )
     solves = np.asarray(all_solves)
     md += [
