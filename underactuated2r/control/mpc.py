@@ -215,14 +215,7 @@ class MPCController(Controller):
     @classmethod
     def from_env(cls, env: Any, **overrides: Any) -> MPCController:
         """Build from the env's nominal parameters, ``dt``, substeps, torque limit and speed scale."""
-        base = env.unwrapped
-        kwargs: dict[str, Any] = {
-            "params": base.params,
-            "dt": base.dt,
-            "torque_limit": base.torque_limit,
-            "substeps": base.substeps,
-            "speed_scale": base.speed_scale,
-        }
+        kwargs = {**cls.settings_from_env(env), "substeps": env.unwrapped.substeps}
         kwargs.update(overrides)
         return cls(**kwargs)
 
