@@ -190,8 +190,22 @@ def controllers(include_agents: bool = True) -> dict[str, Any]:
                     file=sys.stderr,
                 )
                 continue
-            out[name] = agent
+            out[name] = nominal_residual(agent) if callable(agent) else agent
     return out
+
+
+def nominal_residual(agent: Any) -> Callable[[gym.Env], Any]:
+    """A residual agent's policy with its expert on the nominal model.
+
+    ``ResidualAgent(env)`` builds its expert with ``from_env``, which would read the
+    perturbed plant's parameters; like every other row, it must not be told them.
+    """
+    from underactuated2r.control.residual import DEFAULT_RESIDUAL_SCALE, ResidualPolicy
+
+    scale = float(agent.config.get("residual_scale", DEFAULT_RESIDUAL_SCALE))
+    return lambda env: ResidualPolicy(
+        SteeringExpert.from_env(env, params=NOMINAL), agent.model, agent.normalizer, scale
+    )
 
 
 # ------------------------------------------------------------------------------ running
@@ -333,6 +347,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--n-random", type=int, default=None, help="random tasks besides the paper's 3 (default 7)")
     parser.add_argument("--no-agents", action="store_true", help="skip trained RL agents")
     parser.add_argument("--only", default=None, help="run only controllers whose name contains this")
+    parser.add_argument(
+        "--append",
+        action="store_true",
+        help="keep the other controllers' rows of results/robustness.json (same grids and suite) and replace these",
+    )
     args = parser.parse_args(argv)
     n_random = args.n_random if args.n_random is not None else (2 if args.quick else 7)
     cats, tasks = categories(args.quick), suite(n_random)
@@ -348,6 +367,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         (RESULTS / "robustness_partial.json").write_text(json.dumps(rows, indent=1, default=float))
     wall, cpu = time.perf_counter() - started, time.process_time() - cpu_started
     (RESULTS / "robustness_partial.json").unlink(missing_ok=True)
+    if args.append and (RESULTS / "robustness.json").is_file():
+        previous = json.loads((RESULTS / "robustness.json").read_text())
+        if previous.get("tasks") != [t.name for t in tasks]:
+            raise SystemExit("--append: results/robustness.json was run on another task suite")
+        rows = [r for r in previous["rows"] if r["controller"] not in policies] + rows
+        wall, cpu = wall + previous.get("wall_s", 0.0), cpu + previous.get("cpu_s", 0.0)
     with (RESULTS / "robustness.csv").open("w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
         writer.writeheader()
