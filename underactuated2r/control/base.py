@@ -68,7 +68,12 @@ class Controller(ABC):
     def settings_from_env(env: Any) -> dict[str, Any]:
         """The env's nominal model and control settings as constructor keyword arguments (for ``from_env``)."""
         base = env.unwrapped
-        return {"params": base.params, "dt": base.dt, "torque_limit": base.torque_limit, "speed_scale": base.speed_scale}
+        return {
+            "params": base.params,
+            "dt": base.dt,
+            "torque_limit": base.torque_limit,
+            "speed_scale": base.speed_scale,
+        }
 
     def reset(self) -> None:
         """Forget the episode: the next call to ``predict`` starts a new one."""
