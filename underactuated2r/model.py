@@ -305,6 +305,18 @@ def _as_inputs(u: ArrayLike, n: int, name: str) -> FloatArray:
     return np.ascontiguousarray(np.broadcast_to(arr.reshape(-1), (n,)))
 
 
+def _states_and_coefficients(state: ArrayLike, coefficients: ArrayLike) -> tuple[FloatArray, FloatArray, bool]:
+    """Broadcast states ``(N, 4)`` against polynomial coefficient sets ``(N, K)``; ``single`` if both were 1-D."""
+    x, single_state = _as_states(state)
+    coeffs = np.asarray(coefficients, dtype=np.float64)
+    single = single_state and coeffs.ndim == 1
+    coeffs = np.ascontiguousarray(np.atleast_2d(coeffs))
+    n = max(x.shape[0], coeffs.shape[0])
+    x = np.ascontiguousarray(np.broadcast_to(x, (n, STATE_DIM)))
+    coeffs = np.ascontiguousarray(np.broadcast_to(coeffs, (n, coeffs.shape[1])))
+    return x, coeffs, single
+
+
 def mass_matrix(params: ArmParameters, theta2: ArrayLike) -> FloatArray:
     """M(theta2) of Eq. (1), shape ``(..., 2, 2)``."""
     c2 = np.cos(np.asarray(theta2, dtype=np.float64))
@@ -440,13 +452,8 @@ def integrate_acceleration_polynomial(
     every = n_steps if record_every is None else int(record_every)
     if every < 1 or n_steps % every:
         raise ValueError(f"record_every must divide n_steps={n_steps}, got {record_every}")
-    x, single_state = _as_states(state)
-    coeffs = np.asarray(coefficients, dtype=np.float64)
-    single = single_state and coeffs.ndim == 1
-    coeffs = np.ascontiguousarray(np.atleast_2d(coeffs))
-    n = max(x.shape[0], coeffs.shape[0])
-    x = np.ascontiguousarray(np.broadcast_to(x, (n, STATE_DIM)))
-    coeffs = np.ascontiguousarray(np.broadcast_to(coeffs, (n, coeffs.shape[1])))
+    x, coeffs, single = _states_and_coefficients(state, coefficients)
+    n = x.shape[0]
     out = np.empty((n, n_steps // every + 1, STATE_DIM))
     _rk4_acceleration_batch(params.coefficients(), x, coeffs, float(period), int(n_steps), every, out)
     result = out[:, -1] if record_every is None else out
@@ -541,13 +548,8 @@ def rollout_acceleration_polynomial_zoh(
     n_control = round(period / dt)
     if n_control < 1 or abs(n_control * dt - period) > 1e-9 * max(1.0, period):
         raise ValueError(f"period must be a positive whole number of control steps dt={dt}, got {period}")
-    x, single_state = _as_states(state)
-    coeffs = np.asarray(coefficients, dtype=np.float64)
-    single = single_state and coeffs.ndim == 1
-    coeffs = np.ascontiguousarray(np.atleast_2d(coeffs))
-    n = max(x.shape[0], coeffs.shape[0])
-    x = np.ascontiguousarray(np.broadcast_to(x, (n, STATE_DIM)))
-    coeffs = np.ascontiguousarray(np.broadcast_to(coeffs, (n, coeffs.shape[1])))
+    x, coeffs, single = _states_and_coefficients(state, coefficients)
+    n = x.shape[0]
     states = np.empty((n, n_control + 1, STATE_DIM))
     torques = np.empty((n, n_control))
     _zoh_polynomial_batch(

@@ -44,7 +44,6 @@ from underactuated2r.control.trajopt import (
     import_casadi,
     resample,
     rest_goal,
-    solve_rest_to_rest,
 )
 from underactuated2r.metrics import wrap_angle
 from underactuated2r.model import ArmParameters
@@ -321,24 +320,8 @@ class MPCController(Controller):
             return rest, np.zeros(n)
         started = time.perf_counter()
         planner = TimeOptimalPlanner(self.params, self.torque_limit, self.dt, self.substeps, self.initial_config)
-        cfg = self.initial_config
-        best = None
-        for name, guess in planner.initial_guesses(x0, goal[:2]):
-            trial = solve_rest_to_rest(
-                self.params,
-                x0,
-                goal[:2],
-                self.torque_limit,
-                cfg.n_intervals,
-                cfg.substeps,
-                guess,
-                objective="time",
-                T_bounds=cfg.T_bounds,
-                settings=cfg.solver,
-                init=name,
-            )
-            if trial.converged and (best is None or trial.T < best.T):
-                best = trial
+        converged = [trial for trial in planner.coarse_solutions(x0, goal) if trial.converged]
+        best = min(converged, key=lambda trial: trial.T) if converged else None
         self.diagnostics["initial_plan_time"] = time.perf_counter() - started
         self.diagnostics["initial_plan_status"] = best.status if best is not None else "no converged start"
         if best is None:

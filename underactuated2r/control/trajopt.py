@@ -538,12 +538,10 @@ class TimeOptimalPlanner:
         states[:, :2] += x0[:2] - states[0, :2]
         return resample(states, plan.torques, plan.period, self.config.n_intervals, T_new)
 
-    def solve(self, initial_state: ArrayLike, target: ArrayLike) -> TimeOptimalResult:
-        """Multi-start free-time solve, refinement, and the rounded fixed-time re-solve for replay."""
+    def coarse_solutions(self, x0: FloatArray, goal: FloatArray) -> list[TrajectorySolution]:
+        """The free-time solve on the coarse grid from every initial guess (converged or not)."""
         cfg = self.config
-        x0, goal = rest_goal(initial_state, target)
-        started = time.perf_counter()
-        starts = [
+        return [
             solve_rest_to_rest(
                 self.params,
                 x0,
@@ -559,6 +557,13 @@ class TimeOptimalPlanner:
             )
             for name, guess in self.initial_guesses(x0, goal[:2])
         ]
+
+    def solve(self, initial_state: ArrayLike, target: ArrayLike) -> TimeOptimalResult:
+        """Multi-start free-time solve, refinement, and the rounded fixed-time re-solve for replay."""
+        cfg = self.config
+        x0, goal = rest_goal(initial_state, target)
+        started = time.perf_counter()
+        starts = self.coarse_solutions(x0, goal)
         converged = sorted((s for s in starts if s.converged), key=lambda s: s.T)
         distinct: list[TrajectorySolution] = []
         for candidate in converged:  # several starts usually land on the same optimum; refine each one once
