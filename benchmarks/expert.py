@@ -29,7 +29,7 @@ import gymnasium as gym
 import numpy as np
 
 import underactuated2r  # noqa: F401  (registers the env)
-from underactuated2r import ENV_ID, SteeringExpert
+from underactuated2r import ENV_ID, SteeringExpert, model
 from underactuated2r.evaluation import EvaluationResult, evaluate_policy
 from underactuated2r.model import ArmParameters
 from underactuated2r.plotting import plot_trajectory
@@ -123,8 +123,8 @@ def main() -> None:
     started = time.perf_counter()
     progress = True
 
-    # Warm the library and the compiled kernels outside the timed planning.
-    SteeringExpert()
+    # Warm the library and the compiled kernels (a first call may JIT-compile them) outside the timed planning.
+    SteeringExpert().planner.plan(np.array([0.0, 0.3, 0.0, 0.0]), np.array([0.5, 0.8]))
 
     # (a) paper cases, exact model, with trajectories; eta = 0.5 for comparison.
     paper = evaluate_policy(expert_factory(), paper_cases(), keep_trajectories=True)
@@ -214,7 +214,7 @@ def main() -> None:
         f"- cycles planned: {solve.size}; solver success per cycle: {solved.mean():.3f} "
         f"(of which via an intermediate target: {via.mean():.3f})",
         f"- planning time: median {np.median(solve):.1f} ms, p95 {np.percentile(solve, 95):.1f} ms, "
-        f"max {np.max(solve):.1f} ms (single process on this machine, shared with other work)",
+        f"max {np.max(solve):.1f} ms (one process; batch kernels split over up to {model.worker_threads()} threads; see the machine record above)",
         f"- control steps with the torque clipped: {clipped}",
         "",
         "Convergence time is the shared metric: the first time after which the state stays inside "

@@ -28,7 +28,7 @@ NET = {"net_arch": [64, 64]}
 
 def ppo_rate(venv_factory, steps: int) -> float:
     model = PPO(
-        "MlpPolicy", venv_factory(), n_steps=256, batch_size=256, n_epochs=4, policy_kwargs=NET, seed=0, device="cpu"
+        "MlpPolicy", venv_factory(), n_steps=256, batch_size=256, n_epochs=4, policy_kwargs=dict(NET), seed=0, device="cpu"
     )
     start = time.perf_counter()
     model.learn(total_timesteps=steps)
@@ -37,7 +37,7 @@ def ppo_rate(venv_factory, steps: int) -> float:
 
 def sac_rate(env_id: str, steps: int) -> float:
     venv = make_vec_env(env_id, n_envs=1, seed=0)
-    model = SAC("MlpPolicy", venv, learning_starts=500, batch_size=256, policy_kwargs=NET, seed=0, device="cpu")
+    model = SAC("MlpPolicy", venv, learning_starts=500, batch_size=256, policy_kwargs=dict(NET), seed=0, device="cpu")
     start = time.perf_counter()
     model.learn(total_timesteps=steps)
     return model.num_timesteps / (time.perf_counter() - start)

@@ -30,6 +30,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
+import queue
+import threading
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numba
@@ -225,10 +229,12 @@ def _rk4_torque_one(p: FloatArray, q1: float, q2: float, dq1: float, dq2: float,
     return q1, q2, dq1, dq2
 
 
-@numba.njit(cache=True)
-def _rk4_torque_batch(p: FloatArray, x: FloatArray, tau: FloatArray, dt: float, substeps: int, out: FloatArray) -> None:
+@numba.njit(cache=True, nogil=True)
+def _rk4_torque_batch(
+    p: FloatArray, x: FloatArray, tau: FloatArray, dt: float, substeps: int, out: FloatArray, start: int, stop: int
+) -> None:
     h = dt / substeps
-    for i in range(x.shape[0]):
+    for i in range(start, stop):
         q1, q2, dq1, dq2 = _rk4_torque_one(p, x[i, 0], x[i, 1], x[i, 2], x[i, 3], tau[i], h, substeps)
         out[i, 0], out[i, 1], out[i, 2], out[i, 3] = q1, q2, dq1, dq2
 
@@ -247,9 +253,17 @@ def _polyval(coeffs: FloatArray, row: int, tau: float) -> float:
     return acc
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _rk4_acceleration_batch(
-    p: FloatArray, x: FloatArray, coeffs: FloatArray, period: float, n_steps: int, record_every: int, out: FloatArray
+    p: FloatArray,
+    x: FloatArray,
+    coeffs: FloatArray,
+    period: float,
+    n_steps: int,
+    record_every: int,
+    out: FloatArray,
+    start: int,
+    stop: int,
 ) -> None:
     """Integrate the PFL model under ``ddq1 = sum_j coeffs[i, j] (t / period)^j``.
 
@@ -257,7 +271,7 @@ def _rk4_acceleration_batch(
     at ``t = k * record_every * period / n_steps``.
     """
     h = period / n_steps
-    for i in range(x.shape[0]):
+    for i in range(start, stop):
         q1, q2, dq1, dq2 = x[i, 0], x[i, 1], x[i, 2], x[i, 3]
         out[i, 0, 0], out[i, 0, 1], out[i, 0, 2], out[i, 0, 3] = q1, q2, dq1, dq2
         for k in range(n_steps):
@@ -283,6 +297,88 @@ def _rk4_acceleration_batch(
             if (k + 1) % record_every == 0:
                 r = (k + 1) // record_every
                 out[i, r, 0], out[i, r, 1], out[i, r, 2], out[i, r, 3] = q1, q2, dq1, dq2
+
+
+# --------------------------------------------------------------------------------------
+# Batch dispatch. The kernels release the GIL and take a row range, so a large batch is
+# split between the calling thread and a small pool of worker threads: results are
+# bit-identical for any split (rows are independent). Plain Python threads rather than
+# numba's parallel=True, because numba's OpenMP layer kills a forked child that launches a
+# parallel region (multiprocessing's default on Linux) and its workqueue layer aborts on
+# concurrent calls from threads; this pool is safe under both.
+# --------------------------------------------------------------------------------------
+
+# A split costs about 10 us of thread hand-off: below this many right-hand-side evaluations
+# (about 20 ns each) it costs more than it saves.
+PARALLEL_MIN_EVALUATIONS = 2048
+
+
+class _Worker:
+    """One daemon thread running ``kernel(*args)`` jobs; a C ``SimpleQueue`` each way keeps the hand-off near 10 us."""
+
+    def __init__(self) -> None:
+        self.jobs: queue.SimpleQueue[tuple[Callable[..., None], tuple[object, ...]]] = queue.SimpleQueue()
+        self.done: queue.SimpleQueue[BaseException | None] = queue.SimpleQueue()
+        threading.Thread(target=self._run, name="underactuated2r-batch", daemon=True).start()
+
+    def _run(self) -> None:
+        while True:
+            kernel, args = self.jobs.get()
+            try:
+                kernel(*args)
+            except BaseException as exc:  # handed back to the caller, which re-raises it
+                self.done.put(exc)
+            else:
+                self.done.put(None)
+
+
+_WORKERS: list[_Worker] = []
+_WORKERS_PID = 0
+_WORKERS_LOCK = threading.Lock()
+
+
+def worker_threads() -> int:
+    """Threads a large batch is split over: ``UNDERACTUATED2R_NUM_THREADS``, else the usable cores."""
+    raw = os.environ.get("UNDERACTUATED2R_NUM_THREADS")
+    if raw is not None:
+        try:
+            value = int(raw)
+        except ValueError:
+            raise ValueError(f"UNDERACTUATED2R_NUM_THREADS must be an integer >= 1, got {raw!r}") from None
+        if value < 1:
+            raise ValueError(f"UNDERACTUATED2R_NUM_THREADS must be an integer >= 1, got {raw!r}")
+        return value
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+
+def _over_rows(kernel: Callable[..., None], n: int, evaluations_per_row: int, *args: object) -> None:
+    """Run ``kernel(*args, start, stop)`` over rows ``0 .. n``, split across threads when it pays."""
+    global _WORKERS_PID
+    threads = min(worker_threads(), n, max(1, n * evaluations_per_row // PARALLEL_MIN_EVALUATIONS))
+    if threads <= 1 or not _WORKERS_LOCK.acquire(blocking=False):
+        # One batch at a time uses the workers; a concurrent caller runs on its own thread.
+        kernel(*args, 0, n)
+        return
+    try:
+        if _WORKERS_PID != os.getpid():  # a forked child has the list but not the threads
+            _WORKERS.clear()
+            _WORKERS_PID = os.getpid()
+        while len(_WORKERS) < threads - 1:
+            _WORKERS.append(_Worker())
+        bounds = [n * j // threads for j in range(threads + 1)]
+        for j in range(1, threads):
+            _WORKERS[j - 1].jobs.put((kernel, (*args, bounds[j], bounds[j + 1])))
+        errors: list[BaseException | None] = [None]
+        try:
+            kernel(*args, bounds[0], bounds[1])
+        except BaseException as exc:  # still collect the workers, so no stale result is left queued
+            errors[0] = exc
+        errors += [_WORKERS[j - 1].done.get() for j in range(1, threads)]
+    finally:
+        _WORKERS_LOCK.release()
+    for error in errors:
+        if error is not None:
+            raise error
 
 
 # --------------------------------------------------------------------------------------
@@ -389,7 +485,9 @@ def step(params: ArmParameters, state: ArrayLike, torque: ArrayLike, dt: float, 
     x, single = _as_states(state)
     tau = _as_inputs(torque, x.shape[0], "torque")
     out = np.empty_like(x)
-    _rk4_torque_batch(params.coefficients(), x, tau, float(dt), int(substeps), out)
+    _over_rows(
+        _rk4_torque_batch, x.shape[0], 4 * int(substeps), params.coefficients(), x, tau, float(dt), int(substeps), out
+    )
     return out[0] if single else out
 
 
@@ -408,7 +506,7 @@ def step_batch_into(
     coefficients: FloatArray, states: FloatArray, torques: FloatArray, dt: float, substeps: int, out: FloatArray
 ) -> None:
     """Unchecked hot path of :func:`step` for a contiguous batch ``(N, 4)``; the vector env calls it."""
-    _rk4_torque_batch(coefficients, states, torques, dt, substeps, out)
+    _over_rows(_rk4_torque_batch, states.shape[0], 4 * substeps, coefficients, states, torques, dt, substeps, out)
 
 
 def simulate(params: ArmParameters, state: ArrayLike, torques: ArrayLike, dt: float, substeps: int = 8) -> FloatArray:
@@ -420,13 +518,9 @@ def simulate(params: ArmParameters, state: ArrayLike, torques: ArrayLike, dt: fl
     traj[0] = x
     p = params.coefficients()
     for k in range(taus.shape[0]):
-        _rk4_torque_batch(
-            p,
-            traj[k],
-            np.ascontiguousarray(np.broadcast_to(taus[k], (x.shape[0],))),
-            float(dt),
-            int(substeps),
-            traj[k + 1],
+        tau = np.ascontiguousarray(np.broadcast_to(taus[k], (x.shape[0],)))
+        _over_rows(
+            _rk4_torque_batch, x.shape[0], 4 * int(substeps), p, traj[k], tau, float(dt), int(substeps), traj[k + 1]
         )
     return traj[:, 0] if single else traj
 
@@ -455,7 +549,18 @@ def integrate_acceleration_polynomial(
     x, coeffs, single = _states_and_coefficients(state, coefficients)
     n = x.shape[0]
     out = np.empty((n, n_steps // every + 1, STATE_DIM))
-    _rk4_acceleration_batch(params.coefficients(), x, coeffs, float(period), int(n_steps), every, out)
+    _over_rows(
+        _rk4_acceleration_batch,
+        n,
+        4 * int(n_steps),
+        params.coefficients(),
+        x,
+        coeffs,
+        float(period),
+        int(n_steps),
+        every,
+        out,
+    )
     result = out[:, -1] if record_every is None else out
     return result[0] if single else result
 
@@ -497,7 +602,7 @@ DEFAULT_PARAMETERS = ArmParameters()
 # --------------------------------------------------------------------------------------
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _zoh_polynomial_batch(
     p: FloatArray,
     x: FloatArray,
@@ -508,13 +613,15 @@ def _zoh_polynomial_batch(
     substeps: int,
     states: FloatArray,
     torques: FloatArray,
+    start: int,
+    stop: int,
 ) -> None:
     """Computed-torque ZOH rollout: step ``k`` holds ``tau_k = torque_for_acceleration(x_k, u((k + 1/2) dt / period))``.
 
     ``states`` has shape ``(N, n_control + 1, 4)`` and ``torques`` ``(N, n_control)``.
     """
     h = dt / substeps
-    for i in range(x.shape[0]):
+    for i in range(start, stop):
         q1, q2, dq1, dq2 = x[i, 0], x[i, 1], x[i, 2], x[i, 3]
         states[i, 0, 0], states[i, 0, 1], states[i, 0, 2], states[i, 0, 3] = q1, q2, dq1, dq2
         for k in range(n_control):
@@ -552,18 +659,28 @@ def rollout_acceleration_polynomial_zoh(
     n = x.shape[0]
     states = np.empty((n, n_control + 1, STATE_DIM))
     torques = np.empty((n, n_control))
-    _zoh_polynomial_batch(
-        params.coefficients(), x, coeffs, float(period), float(dt), n_control, int(substeps), states, torques
-    )
+    _over_rows(
+        _zoh_polynomial_batch, n, n_control * (4 * int(substeps) + 1),
+        params.coefficients(), x, coeffs, float(period), float(dt), n_control, int(substeps), states, torques,
+    )  # fmt: skip
     return (states[0], torques[0]) if single else (states, torques)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _step_jacobian_batch(
-    p: FloatArray, x: FloatArray, tau: FloatArray, dt: float, substeps: int, eps: float, A: FloatArray, B: FloatArray
+    p: FloatArray,
+    x: FloatArray,
+    tau: FloatArray,
+    dt: float,
+    substeps: int,
+    eps: float,
+    A: FloatArray,
+    B: FloatArray,
+    start: int,
+    stop: int,
 ) -> None:
     h = dt / substeps
-    for i in range(x.shape[0]):
+    for i in range(start, stop):
         for j in range(5):
             plus = np.empty(4)
             minus = np.empty(4)
@@ -600,7 +717,10 @@ def step_jacobians(
     tau = _as_inputs(torques, x.shape[0], "torques")
     A = np.empty((x.shape[0], STATE_DIM, STATE_DIM))
     B = np.empty((x.shape[0], STATE_DIM))
-    _step_jacobian_batch(params.coefficients(), x, tau, float(dt), int(substeps), float(eps), A, B)
+    _over_rows(
+        _step_jacobian_batch, x.shape[0], 40 * int(substeps),
+        params.coefficients(), x, tau, float(dt), int(substeps), float(eps), A, B,
+    )  # fmt: skip
     return A, B
 
 
