@@ -28,7 +28,14 @@ NET = {"net_arch": [64, 64]}
 
 def ppo_rate(venv_factory, steps: int) -> float:
     model = PPO(
-        "MlpPolicy", venv_factory(), n_steps=256, batch_size=256, n_epochs=4, policy_kwargs=dict(NET), seed=0, device="cpu"
+        "MlpPolicy",
+        venv_factory(),
+        n_steps=256,
+        batch_size=256,
+        n_epochs=4,
+        policy_kwargs=dict(NET),
+        seed=0,
+        device="cpu",
     )
     start = time.perf_counter()
     model.learn(total_timesteps=steps)
