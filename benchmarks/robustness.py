@@ -41,7 +41,7 @@ import gymnasium as gym
 import numpy as np
 
 import underactuated2r  # noqa: F401  (registers the env)
-from underactuated2r import ENV_ID, SteeringExpert
+from underactuated2r import ENV_ID, GOAL_ENV_ID, SteeringExpert
 from underactuated2r.control import PaperSchemeController
 from underactuated2r.envs.perturbations import apply_perturbations
 from underactuated2r.evaluation import evaluate_policy
@@ -72,8 +72,8 @@ class Point:
             and not any(v for v in self.wrappers.values() if v is not None)
         )
 
-    def make_env(self) -> gym.Env:
-        env = gym.make(ENV_ID, params=NOMINAL.scaled(**self.scales), **self.env_kwargs)
+    def make_env(self, env_id: str = ENV_ID) -> gym.Env:
+        env = gym.make(env_id, params=NOMINAL.scaled(**self.scales), **self.env_kwargs)
         return apply_perturbations(env, **self.wrappers)
 
 
@@ -184,7 +184,7 @@ def controllers(include_agents: bool = True) -> dict[str, Any]:
             except Exception as exc:  # a half-written or incompatible model must not stop the benchmark
                 print(f"skipping {name}: {type(exc).__name__}: {exc}", file=sys.stderr)
                 continue
-            if agent.env_id != ENV_ID or agent.env_kwargs:
+            if agent.env_id not in (ENV_ID, GOAL_ENV_ID) or agent.env_kwargs:
                 print(
                     f"skipping {name}: trained on {agent.env_id} {agent.env_kwargs}, not the default env",
                     file=sys.stderr,
@@ -213,7 +213,8 @@ def nominal_residual(agent: Any) -> Callable[[gym.Env], Any]:
 
 def evaluate_point(policy: Any, point: Point, tasks: Sequence[Task], seed: int = EVALUATION_SEED) -> dict[str, float]:
     started = time.perf_counter()
-    result = evaluate_policy(policy, tasks, env_factory=lambda i, task: point.make_env(), seed=seed)
+    env_id = getattr(policy, "env_id", ENV_ID)  # a HER agent runs on the goal-conditioned twin of the env
+    result = evaluate_policy(policy, tasks, env_factory=lambda i, task: point.make_env(env_id), seed=seed)
     summary = result.summary
     return {
         "success": summary["success_rate"],

@@ -148,6 +148,27 @@ def test_observation_noise_has_the_stated_sigma_and_consistent_errors() -> None:
     np.testing.assert_allclose(angle_error, reported, atol=1e-5)
 
 
+def test_observation_noise_on_the_goal_env_corrupts_observation_and_achieved_goal_alike() -> None:
+    sigma_angle, sigma_speed = 0.02, 0.2
+    env = ObservationNoise(gym.make("Underactuated2RGoal-v0"), sigma_angle, sigma_speed)
+    obs, info = env.reset(seed=4, options=TASK)
+    angle_errors, speed_errors, reported = [], [], []
+    for _ in range(1500):
+        assert env.observation_space.contains(obs)
+        np.testing.assert_array_equal(obs["observation"], obs["achieved_goal"])
+        target = np.asarray(TASK["target"])
+        np.testing.assert_allclose(obs["desired_goal"][:4], np.ravel([np.cos(target), np.sin(target)], "F"), atol=1e-6)
+        x = info["state"]
+        measured = np.arctan2(obs["observation"][[1, 3]], obs["observation"][[0, 2]])
+        angle_errors.append((measured - x[:2] + np.pi) % (2 * np.pi) - np.pi)
+        speed_errors.append(obs["observation"][4:6] * 10.0 - x[2:])
+        reported.append(info["perturbation"]["observation_noise"]["angle_noise"])
+        obs, _, _, _, info = env.step(np.zeros(1, np.float32))
+    assert np.std(angle_errors) == pytest.approx(sigma_angle, rel=0.06)
+    assert np.std(speed_errors) == pytest.approx(sigma_speed, rel=0.06)
+    np.testing.assert_allclose(angle_errors, reported, atol=1e-5)
+
+
 def test_observation_noise_keeps_speeds_inside_the_observation_space() -> None:
     env = ObservationNoise(make(), 0.0, 1e4)
     obs, _ = run(env, np.zeros((50, 1), np.float32))
@@ -292,7 +313,10 @@ def test_generalised_step_reduces_to_step_and_matches_the_mass_matrix() -> None:
         (lambda e: DomainRandomization(e, scales={"mass": 1.1}), "unknown field 'mass'"),
         (lambda e: DomainRandomization(e, scales={"m2": (1.2, 0.8)}), "low <= high"),
         (lambda e: DomainRandomization(e, scales={"lc2": (1.0, 3.0)}), "not a valid arm"),
-        (lambda e: ObservationNoise(gym.make("Underactuated2RGoal-v0")), "Box observation"),
+        (
+            lambda e: ObservationNoise(gym.wrappers.FlattenObservation(gym.make("Underactuated2RGoal-v0"))),
+            "Box observation",
+        ),
     ],
 )
 def test_bad_wrapper_arguments_name_the_problem(build, message: str) -> None:

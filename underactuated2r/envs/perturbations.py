@@ -203,8 +203,15 @@ class ObservationNoise(_Perturbation):
 
     def __init__(self, env: gym.Env, angle_sigma: float = 0.0, speed_sigma: float = 0.0) -> None:
         super().__init__(env)
-        if not isinstance(env.observation_space, spaces.Box) or env.observation_space.shape != (12,):
-            raise ValueError("ObservationNoise needs the (12,) Box observation of Underactuated2R-v0")
+        space = env.observation_space
+        self._goal_conditioned = isinstance(space, spaces.Dict)
+        box = isinstance(space, spaces.Box) and space.shape == (12,)
+        goal = self._goal_conditioned and set(space.spaces) == {"observation", "achieved_goal", "desired_goal"}
+        if not (box or goal):
+            raise ValueError(
+                "ObservationNoise needs the (12,) Box observation of Underactuated2R-v0 "
+                "or the Dict observation of Underactuated2RGoal-v0"
+            )
         self.angle_sigma = _check_number("angle_sigma (rad)", angle_sigma, 0.0, math.pi)
         self.speed_sigma = _check_number("speed_sigma (rad/s)", speed_sigma, 0.0)
 
@@ -218,22 +225,36 @@ class ObservationNoise(_Perturbation):
         obs, info = self._corrupt(obs, info)
         return obs, reward, terminated, truncated, info
 
-    def _corrupt(self, obs: NDArray[np.float32], info: dict[str, Any]) -> tuple[NDArray[np.float32], dict[str, Any]]:
+    def _corrupt(self, obs: Any, info: dict[str, Any]) -> tuple[Any, dict[str, Any]]:
         rng = self.rng
         angle_noise = rng.normal(0.0, self.angle_sigma, 2) if self.angle_sigma > 0 else np.zeros(2)
         speed_noise = rng.normal(0.0, self.speed_sigma, 2) if self.speed_sigma > 0 else np.zeros(2)
+        self._report(info, {"angle_noise": angle_noise, "speed_noise": speed_noise})
+        if self._goal_conditioned:
+            # The measured arm state is both what the policy sees and the goal it has achieved.
+            arm = self._corrupt_arm(np.asarray(obs["observation"], dtype=np.float64), angle_noise, speed_noise)
+            noisy = arm.astype(np.float32)
+            return {**obs, "observation": noisy, "achieved_goal": noisy.copy()}, info
         x = np.asarray(obs, dtype=np.float64)
+        out = x.copy()
+        out[:6] = self._corrupt_arm(x[:6], angle_noise, speed_noise)
+        for j in range(2):
+            # The error is target - angle, so the angle's noise enters it with the opposite sign.
+            error = x[10 + j] * math.pi - angle_noise[j]
+            out[10 + j] = ((error + math.pi) % (2.0 * math.pi) - math.pi) / math.pi
+        return out.astype(np.float32), info
+
+    def _corrupt_arm(
+        self, x: NDArray[np.float64], angle_noise: NDArray[np.float64], speed_noise: NDArray[np.float64]
+    ) -> NDArray[np.float64]:
+        """Noisy ``[cos q1, sin q1, cos q2, sin q2, dq1 / scale, dq2 / scale]``; speeds saturate like the env's."""
         out = x.copy()
         for j, (c, s) in enumerate(((0, 1), (2, 3))):
             theta = math.atan2(x[s], x[c]) + angle_noise[j]
             out[c], out[s] = math.cos(theta), math.sin(theta)
-            # The error is target - angle, so the angle's noise enters it with the opposite sign.
-            error = x[10 + j] * math.pi - angle_noise[j]
-            out[10 + j] = ((error + math.pi) % (2.0 * math.pi) - math.pi) / math.pi
         limit = self.base.max_speed / self.base.speed_scale
         out[4:6] = np.clip(x[4:6] + speed_noise / self.base.speed_scale, -limit, limit)
-        self._report(info, {"angle_noise": angle_noise, "speed_noise": speed_noise})
-        return out.astype(np.float32), info
+        return out
 
 
 class ActionNoise(_Perturbation):
