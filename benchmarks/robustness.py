@@ -30,6 +30,7 @@ import argparse
 import csv
 import json
 import math
+import re
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -342,6 +343,12 @@ def plot(rows: list[dict[str, Any]], cats: Sequence[Category], path: Path) -> No
     plt.close(fig)
 
 
+def _row_family(name: str) -> str:
+    """An agent row is replaced by any seed of its algorithm (the best seed can change); others by name."""
+    match = re.fullmatch(r"(\w+) \(seed\d+\)", name)
+    return match.group(1) if match else name
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--quick", action="store_true", help="grid end points, 2 random tasks")
@@ -372,7 +379,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         previous = json.loads((RESULTS / "robustness.json").read_text())
         if previous.get("tasks") != [t.name for t in tasks]:
             raise SystemExit("--append: results/robustness.json was run on another task suite")
-        rows = [r for r in previous["rows"] if r["controller"] not in policies] + rows
+        replaced = {_row_family(name) for name in policies}
+        rows = [r for r in previous["rows"] if _row_family(r["controller"]) not in replaced] + rows
         wall, cpu = wall + previous.get("wall_s", 0.0), cpu + previous.get("cpu_s", 0.0)
     with (RESULTS / "robustness.csv").open("w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
