@@ -354,7 +354,8 @@ def worker_threads() -> int:
 def _over_rows(kernel: Callable[..., None], n: int, evaluations_per_row: int, *args: object) -> None:
     """Run ``kernel(*args, start, stop)`` over rows ``0 .. n``, split across threads when it pays."""
     global _WORKERS_PID
-    threads = min(worker_threads(), n, max(1, n * evaluations_per_row // PARALLEL_MIN_EVALUATIONS))
+    worth = n * evaluations_per_row // PARALLEL_MIN_EVALUATIONS
+    threads = min(worker_threads(), n, worth) if worth > 1 else 1  # small batches skip the look-up
     if threads <= 1 or not _WORKERS_LOCK.acquire(blocking=False):
         # One batch at a time uses the workers; a concurrent caller runs on its own thread.
         kernel(*args, 0, n)

@@ -220,9 +220,10 @@ class Underactuated2RVectorEnv(VectorEnv):
             "is_success": np.asarray(success, dtype=bool),
         }
         infos: dict[str, Any] = {}
+        partial = not mask.all()
         for key in _INFO_KEYS:
             value = values[key]
-            if not mask.all():
+            if partial:
                 value = np.where(mask.reshape(-1, *([1] * (value.ndim - 1))), value, np.zeros_like(value))
             infos[key], infos[f"_{key}"] = value, mask.copy()
         return infos
