@@ -6,7 +6,8 @@ Usage::
     .venv/bin/python benchmarks/robustness.py --quick    # grid end points only, 3 paper cases + 2 random tasks
 
 For every category (model mismatch in m2, l1, lc2 and I2; measurement noise; torque
-noise; actuator lag; action delay; viscous and Coulomb friction on the passive joint),
+noise; actuator lag; action and observation delay; an impulse on the passive joint after
+the controllers have settled; viscous and Coulomb friction on the passive joint),
 each grid point runs every controller on the same seeded task suite (the paper's three
 cases and ``random_suite(n, seed=10_003)``: evaluation seeds) through the shared
 harness, and reports the success fraction and the median final error. Episode ``i`` is
@@ -55,6 +56,7 @@ ROOT = Path(__file__).resolve().parents[1]
 MODELS = ROOT / "baselines" / "models"
 NOMINAL = ArmParameters()
 SUITE_SEED = 10_003
+IMPULSE_TIME = 3.0
 
 
 @dataclass(frozen=True)
@@ -111,12 +113,22 @@ def categories(quick: bool = False) -> list[Category]:
                  lambda v: Point(wrappers={"time_constant": v or None})),
         Category("action delay", "delay (control steps of 10 ms)", pick((0, 1, 2, 3, 4, 5)),
                  lambda v: Point(wrappers={"action_delay": int(v)})),
+        Category("observation delay", "delay (control steps of 10 ms)", pick((0, 1, 2, 3, 4, 5)),
+                 lambda v: Point(wrappers={"observation_delay": int(v)})),
+        Category("impulse on joint 2", f"angular impulse on the passive joint at t = {IMPULSE_TIME:g} s (N m s)",
+                 pick((0.0, 0.01, 0.03, 0.1, 0.3)),
+                 lambda v: Point(wrappers={"disturbance": _impulse(v)})),
         Category("viscous friction", "passive-joint b2 (N m s/rad)", pick((0.0, 1e-4, 1e-3, 1e-2)),
                  lambda v: Point(env_kwargs={"b2": v})),
         Category("Coulomb friction", "passive-joint coulomb2 (N m)", pick((0.0, 1e-4, 1e-3, 1e-2)),
                  lambda v: Point(env_kwargs={"coulomb2": v})),
     ]  # fmt: skip
     return out
+
+
+def _impulse(magnitude: float) -> dict[str, Any] | None:
+    # In the manner of safe-control-gym's impulse disturbance: after the controllers have settled.
+    return {"joint": 2, "magnitude": magnitude, "start": IMPULSE_TIME, "kind": "impulse"} if magnitude else None
 
 
 def suite(n_random: int) -> list[Task]:
