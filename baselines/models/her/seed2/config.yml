@@ -1,0 +1,34 @@
+algo: her
+env_id: Underactuated2RGoal-v0
+env_kwargs: {}
+seed: 2
+n_envs: 1
+hyperparams_file: baselines/hyperparams/her.yml
+hyperparams:
+  n_timesteps: 100000.0
+  policy: MultiInputPolicy
+  learning_rate: 0.00073
+  buffer_size: 300000
+  batch_size: 256
+  ent_coef: auto
+  gamma: 0.995
+  tau: 0.02
+  train_freq: 8
+  gradient_steps: 8
+  learning_starts: 10000
+  replay_buffer_class: HerReplayBuffer
+  replay_buffer_kwargs: dict(goal_selection_strategy='future', n_sampled_goal=4)
+  policy_kwargs: dict(net_arch=[256, 256])
+budget:
+  env_steps: 100000
+  wall_time_s: 1988.7
+final_dev_evaluation:
+  n: 10.0
+  success_rate: 0.0
+  convergence_time_median: .nan
+  convergence_time_p90: .nan
+  final_error_median: 0.8685596038911814
+  final_error_max: 3.093926514392666
+  peak_torque_median: 2.4392923712730408
+  effort_median: 0.18833090211539671
+command: python /work/main/baselines/train.py --algo her --seed 2 --no-progress
