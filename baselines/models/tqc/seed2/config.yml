@@ -1,0 +1,34 @@
+algo: tqc
+env_id: Underactuated2R-v0
+env_kwargs: {}
+seed: 2
+n_envs: 1
+hyperparams_file: baselines/hyperparams/tqc.yml
+hyperparams:
+  n_timesteps: 100000.0
+  policy: MlpPolicy
+  learning_rate: 0.00073
+  buffer_size: 300000
+  batch_size: 256
+  ent_coef: auto
+  gamma: 0.995
+  tau: 0.02
+  train_freq: 8
+  gradient_steps: 8
+  learning_starts: 10000
+  top_quantiles_to_drop_per_net: 2
+  use_sde: true
+  policy_kwargs: dict(log_std_init=-3, net_arch=[256, 256], n_critics=2)
+budget:
+  env_steps: 100000
+  wall_time_s: 3064.7
+final_dev_evaluation:
+  n: 10.0
+  success_rate: 0.0
+  convergence_time_median: .nan
+  convergence_time_p90: .nan
+  final_error_median: 0.8918682742011517
+  final_error_max: 1.7395384793107316
+  peak_torque_median: 4.820138216018677
+  effort_median: 4.912571074072288
+command: python /work/main/baselines/train.py --algo tqc --seed 2 --no-progress
