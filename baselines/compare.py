@@ -197,8 +197,9 @@ def plot_learning_curves(path: Path) -> None:
             color = f"C{sorted(p.name for p in MODELS.glob('*')).index(algo_dir.name)}"
             ax_s.plot(steps, [float(r["success_rate"]) for r in data], color=color, alpha=0.8, label=label)
             ax_e.semilogy(steps, [float(r["final_error_median"]) for r in data], color=color, alpha=0.8, label=label)
-    ax_s.set(xlabel="env steps", ylabel="success rate (dev suite)", ylim=(-0.05, 1.05))
-    ax_e.set(xlabel="env steps", ylabel="median final error (rad, dev suite)")
+    # Log steps: PPO's 1e6-step budget would otherwise squeeze the 5e4-1e5-step off-policy curves into a corner.
+    ax_s.set(xlabel="env steps", ylabel="success rate (dev suite)", ylim=(-0.05, 1.05), xscale="log")
+    ax_e.set(xlabel="env steps", ylabel="median final error (rad, dev suite)", xscale="log")
     for ax in (ax_s, ax_e):
         ax.grid(alpha=0.3)
         if ax.get_legend_handles_labels()[0]:
