@@ -8,9 +8,15 @@ import os
 import platform
 import shlex
 import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
 from importlib import metadata
 from pathlib import Path
 from typing import Any
+
+import numpy as np
+
+from underactuated2r import SteeringExpert, model
 
 RESULTS = Path(__file__).resolve().parent / "results"
 PACKAGES = ("underactuated2r", "numpy", "scipy", "numba", "gymnasium", "stable-baselines3", "torch", "sympy")
@@ -62,3 +68,22 @@ def write_results(name: str, markdown: str, data: dict[str, Any]) -> tuple[Path,
     md_path.write_text(markdown.rstrip() + "\n\n## Machine\n\n" + machine_markdown(record))
     json_path.write_text(json.dumps({"machine": record, **data}, indent=2, default=float) + "\n")
     return md_path, json_path
+
+
+@contextmanager
+def batch_threads(count: int) -> Iterator[None]:
+    """Split the model's batch kernels over ``count`` threads inside the block, then restore the setting."""
+    previous = os.environ.get(model.THREADS_VARIABLE)
+    os.environ[model.THREADS_VARIABLE] = str(count)
+    try:
+        yield
+    finally:
+        if previous is None:
+            os.environ.pop(model.THREADS_VARIABLE, None)
+        else:
+            os.environ[model.THREADS_VARIABLE] = previous
+
+
+def warm_up_planner() -> None:
+    """Load the warm-start library and JIT-compile the planner's kernels outside any timed planning."""
+    SteeringExpert().planner.plan(np.array([0.0, 0.3, 0.0, 0.0]), np.array([0.5, 0.8]))

@@ -35,6 +35,8 @@ from underactuated2r.model import ArmParameters
 from underactuated2r.plotting import plot_trajectory
 from underactuated2r.tasks import EVALUATION_SEED, Task, paper_cases, random_suite
 
+from common import warm_up_planner  # benchmarks/common.py: the script's own folder is on sys.path
+
 RESULTS = Path(__file__).resolve().parent / "results"
 MISMATCH_FIELDS = ("m2", "l1", "lc2", "I2")
 
@@ -123,8 +125,7 @@ def main() -> None:
     started = time.perf_counter()
     progress = True
 
-    # Warm the library and the compiled kernels (a first call may JIT-compile them) outside the timed planning.
-    SteeringExpert().planner.plan(np.array([0.0, 0.3, 0.0, 0.0]), np.array([0.5, 0.8]))
+    warm_up_planner()
 
     # (a) paper cases, exact model, with trajectories; eta = 0.5 for comparison.
     paper = evaluate_policy(expert_factory(), paper_cases(), keep_trajectories=True)

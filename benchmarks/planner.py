@@ -12,7 +12,6 @@ and the speed-up of the split batches (issue 6 targets: median <= 20 ms, p95 <= 
 from __future__ import annotations
 
 import argparse
-import os
 from typing import Any
 
 import numpy as np
@@ -23,13 +22,11 @@ from underactuated2r.evaluation import evaluate_policy
 from underactuated2r.model import ArmParameters
 from underactuated2r.tasks import EVALUATION_SEED, random_suite
 
-from common import write_results
-
-THREAD_VARIABLE = "UNDERACTUATED2R_NUM_THREADS"
+from common import batch_threads, warm_up_planner, write_results
 
 
 def plan_times(n_random: int) -> tuple[np.ndarray, np.ndarray, list[Any]]:
-    """Seconds per planned cycle, per-cycle success, and the plans' coefficients (to check they agree)."""
+    """Seconds per planned cycle, per-cycle success, and each task's final error (to check the settings agree)."""
     result = evaluate_policy(
         lambda env: SteeringExpert.from_env(env, params=ArmParameters()), random_suite(n_random, EVALUATION_SEED)
     )
@@ -45,25 +42,19 @@ def main() -> None:
     parser.add_argument("--n-random", type=int, default=100)
     parser.add_argument("--rounds", type=int, default=2)
     args = parser.parse_args()
-    previous = os.environ.get(THREAD_VARIABLE)
-    all_threads = model.worker_threads()
-    settings = sorted({1, all_threads})
-    SteeringExpert().planner.plan(np.array([0.0, 0.3, 0.0, 0.0]), np.array([0.5, 0.8]))  # compile and load, untimed
+    settings = sorted({1, model.worker_threads()})
+    warm_up_planner()
 
     times: dict[int, list[np.ndarray]] = {k: [] for k in settings}
     success: dict[int, np.ndarray] = {}
     finals: dict[int, list[Any]] = {}
     for _ in range(args.rounds):
         for threads in settings:
-            os.environ[THREAD_VARIABLE] = str(threads)
-            t, s, f = plan_times(args.n_random)
+            with batch_threads(threads):
+                t, s, f = plan_times(args.n_random)
             times[threads].append(t)
             success[threads], finals[threads] = s, f
             print(f"{threads} thread(s): median {np.median(t) * 1e3:.1f} ms over {t.size} cycles", flush=True)
-    if previous is None:
-        os.environ.pop(THREAD_VARIABLE, None)
-    else:
-        os.environ[THREAD_VARIABLE] = previous
     identical = all(finals[k] == finals[settings[0]] for k in settings)
 
     rows = []

@@ -14,7 +14,6 @@ thread and split over all, the observation kernel, the info dict, and the rest o
 from __future__ import annotations
 
 import argparse
-import os
 import time
 from collections.abc import Callable
 
@@ -24,7 +23,7 @@ import numpy as np
 import underactuated2r  # noqa: F401  (registers the env)
 from underactuated2r import model
 
-from common import write_results  # benchmarks/common.py: the script's own folder is on sys.path
+from common import batch_threads, write_results  # benchmarks/common.py: the script's own folder is on sys.path
 
 
 def env_steps_per_second(env: gym.vector.VectorEnv, seconds: float, seed: int = 0) -> float:
@@ -61,13 +60,8 @@ def profile(n: int) -> dict[str, float]:
 
     _, errors = env._observe()
     mask, clipped = np.ones(n, dtype=bool), np.zeros(n, dtype=bool)
-    previous = os.environ.get("UNDERACTUATED2R_NUM_THREADS")
-    os.environ["UNDERACTUATED2R_NUM_THREADS"] = "1"
-    serial = ns_per_arm(kernel, n)
-    if previous is None:
-        os.environ.pop("UNDERACTUATED2R_NUM_THREADS")
-    else:
-        os.environ["UNDERACTUATED2R_NUM_THREADS"] = previous
+    with batch_threads(1):
+        serial = ns_per_arm(kernel, n)
     parts = {
         "step (total)": ns_per_arm(lambda: env.step(actions), n),
         "RK4 kernel, split over threads": ns_per_arm(kernel, n),
@@ -123,14 +117,11 @@ def main() -> None:
         "|---|---:|",
     ]
     lines += [f"| {k} | {v:.0f} |" for k, v in parts.items()]
-    lines += [
-        "",
-        "The RK4 kernel runs 8 substeps of 4 right-hand sides, each with a sin and a cos of q2. "
-        "50x SyncVectorEnv at N = 1024 needs the whole step under about "
-        f"{1e9 / (50 * at_1024['sync']):.0f} ns per arm-step."
-        if at_1024
-        else "",
-    ]
+    lines += ["", "The RK4 kernel runs 8 substeps of 4 right-hand sides, each with a sin and a cos of q2."]
+    if at_1024 is not None:
+        lines[-1] += (
+            f" 50x SyncVectorEnv at N = 1024 needs the whole step under about {1e9 / (50 * at_1024['sync']):.0f} ns per arm-step."
+        )
     md, _ = write_results("vector_throughput", "\n".join(lines), {"rows": rows, "profile_ns_per_arm_step": parts})
     print(md.read_text())
 

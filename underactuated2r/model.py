@@ -337,16 +337,19 @@ _WORKERS_PID = 0
 _WORKERS_LOCK = threading.Lock()
 
 
+THREADS_VARIABLE = "UNDERACTUATED2R_NUM_THREADS"
+
+
 def worker_threads() -> int:
     """Threads a large batch is split over: ``UNDERACTUATED2R_NUM_THREADS``, else the usable cores."""
-    raw = os.environ.get("UNDERACTUATED2R_NUM_THREADS")
+    raw = os.environ.get(THREADS_VARIABLE)
     if raw is not None:
         try:
             value = int(raw)
         except ValueError:
-            raise ValueError(f"UNDERACTUATED2R_NUM_THREADS must be an integer >= 1, got {raw!r}") from None
+            value = 0
         if value < 1:
-            raise ValueError(f"UNDERACTUATED2R_NUM_THREADS must be an integer >= 1, got {raw!r}")
+            raise ValueError(f"{THREADS_VARIABLE} must be an integer >= 1, got {raw!r}")
         return value
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
 
@@ -486,9 +489,7 @@ def step(params: ArmParameters, state: ArrayLike, torque: ArrayLike, dt: float, 
     x, single = _as_states(state)
     tau = _as_inputs(torque, x.shape[0], "torque")
     out = np.empty_like(x)
-    _over_rows(
-        _rk4_torque_batch, x.shape[0], 4 * int(substeps), params.coefficients(), x, tau, float(dt), int(substeps), out
-    )
+    step_batch_into(params.coefficients(), x, tau, float(dt), int(substeps), out)
     return out[0] if single else out
 
 
@@ -520,9 +521,7 @@ def simulate(params: ArmParameters, state: ArrayLike, torques: ArrayLike, dt: fl
     p = params.coefficients()
     for k in range(taus.shape[0]):
         tau = np.ascontiguousarray(np.broadcast_to(taus[k], (x.shape[0],)))
-        _over_rows(
-            _rk4_torque_batch, x.shape[0], 4 * int(substeps), p, traj[k], tau, float(dt), int(substeps), traj[k + 1]
-        )
+        step_batch_into(p, traj[k], tau, float(dt), int(substeps), traj[k + 1])
     return traj[:, 0] if single else traj
 
 
