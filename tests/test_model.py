@@ -183,3 +183,68 @@ def test_uniform_rods_and_scaling() -> None:
     assert scaled.m2 == pytest.approx(0.55) and scaled.I2 == pytest.approx(P.I2 * 0.9)
     with pytest.raises(ValueError, match="unknown"):
         P.scaled(mass=2.0)
+
+
+# --- The block integrator: RK4 itself, with the stage angles' sin and cos carried -------
+
+
+def _plain_rk4_step(params: ArmParameters, x: np.ndarray, tau1: float, tau2: float, dt: float, substeps: int):
+    """Textbook RK4 on ``generalized_accelerations`` (libm sin and cos at every stage): the reference."""
+
+    def f(y: np.ndarray) -> np.ndarray:
+        return np.concatenate([y[2:], model.generalized_accelerations(params, y, tau1, tau2)])
+
+    h = dt / substeps
+    for _ in range(substeps):
+        k1 = f(x)
+        k2 = f(x + 0.5 * h * k1)
+        k3 = f(x + 0.5 * h * k2)
+        k4 = f(x + h * k3)
+        x = x + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    return x
+
+
+@pytest.mark.parametrize(
+    ("params", "tau2", "dt", "substeps", "speed"),
+    [
+        (P, 0.0, 0.01, 8, 4.0),  # the env's default: every shift inside the series' range
+        (P.replace(b1=0.02, b2=0.01, coulomb2=0.02, coulomb_velocity=0.5), 0.0, 0.01, 8, 4.0),
+        (P, 0.05, 0.01, 8, 4.0),  # a torque on the passive joint (perturbation wrappers)
+        (P, 0.0, 0.2, 1, 8.0),  # shifts of up to 1.6 rad: the libm fallback
+        (P, 0.0, 0.5, 1000, 8.0),  # the longest chain of carried sin and cos (1000 substeps)
+    ],
+)
+def test_block_integrator_is_rk4(params: ArmParameters, tau2: float, dt: float, substeps: int, speed: float) -> None:
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        x = np.concatenate([rng.uniform(-np.pi, np.pi, 2), rng.uniform(-speed, speed, 2)])
+        tau = float(rng.uniform(-0.5, 0.5))
+        expected = _plain_rk4_step(params, x, tau, tau2, dt, substeps)
+        got = model.step_generalized(params, x, tau, tau2, dt, substeps)
+        # Both are RK4; they differ only by rounding (the carried sin/cos are within a few ulp).
+        np.testing.assert_allclose(got, expected, rtol=0, atol=1e-12 * max(1.0, float(np.abs(expected).max())))
+
+
+def test_shifted_sine_and_cosine_match_libm() -> None:
+    rng = np.random.default_rng(3)
+    q = rng.uniform(-50.0, 50.0, 20000)
+    d = rng.uniform(-model.TRIG_SHIFT_LIMIT, model.TRIG_SHIFT_LIMIT, q.size)
+    got = np.array([model._shifted_by_series(math.sin(a), math.cos(a), b) for a, b in zip(q, d, strict=True)])
+    # The reference angle q + d is itself rounded (half an ulp of 50 is 3.6e-15).
+    assert np.max(np.abs(got[:, 0] - np.sin(q + d))) < 1e-14
+    assert np.max(np.abs(got[:, 1] - np.cos(q + d))) < 1e-14
+
+
+def test_block_lanes_are_independent() -> None:
+    # A block mixes arms inside and beyond the series' range (fast and slow passive links);
+    # each arm's result must not depend on its neighbours, its block or its lane.
+    rng = np.random.default_rng(11)
+    n = 300  # several blocks and a remainder
+    x = np.concatenate([rng.uniform(-np.pi, np.pi, (n, 2)), rng.uniform(-2.0, 2.0, (n, 2))], axis=1)
+    x[::7, 3] = rng.uniform(300.0, 600.0, len(x[::7]))  # |h dq2| > TRIG_SHIFT_LIMIT at h = 1.25 ms
+    tau = rng.uniform(-1.0, 1.0, n)
+    batch = model.step(P, x, tau, 0.01, 8)
+    reversed_batch = model.step(P, x[::-1], tau[::-1], 0.01, 8)[::-1]
+    singles = np.array([model.step(P, xi, ti, 0.01, 8) for xi, ti in zip(x, tau, strict=True)])
+    assert np.array_equal(batch, singles)
+    assert np.array_equal(reversed_batch, singles)

@@ -20,8 +20,8 @@ def _batch(n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _all_kernels() -> list[np.ndarray]:
-    x, tau = _batch(300)
-    coeffs = np.random.default_rng(1).normal(size=(300, 4))
+    x, tau = _batch(1500)
+    coeffs = np.random.default_rng(1).normal(size=(1500, 4))
     states, torques = model.rollout_acceleration_polynomial_zoh(PARAMS, x[:, :4] * 0.1, coeffs, 0.2, 0.01, 8)
     A, B = model.step_jacobians(PARAMS, x, tau, 0.01, 8)
     return [
@@ -56,8 +56,11 @@ def test_small_batches_stay_on_the_calling_thread(monkeypatch: pytest.MonkeyPatc
     model._over_rows(kernel, 10, 32)  # 320 evaluations: not worth a thread
     assert calls == [(0, 10)]
     calls.clear()
-    model._over_rows(kernel, 1000, 32)
-    assert sorted(calls) == [(0, 250), (250, 500), (500, 750), (750, 1000)]
+    model._over_rows(kernel, 256, 32)  # 8192 evaluations: one thread, just below the split
+    assert calls == [(0, 256)]
+    calls.clear()
+    model._over_rows(kernel, 4000, 32)
+    assert sorted(calls) == [(0, 1000), (1000, 2000), (2000, 3000), (3000, 4000)]
 
 
 @pytest.mark.parametrize("raw", ["0", "-2", "two"])
@@ -68,26 +71,27 @@ def test_thread_count_setting_is_validated(monkeypatch: pytest.MonkeyPatch, raw:
 
 
 def _child_step(queue: multiprocessing.Queue) -> None:  # type: ignore[type-arg]
-    x, tau = _batch(512)
+    x, tau = _batch(2048)
     queue.put(model.step(PARAMS, x, tau, 0.01, 8).tobytes())
 
 
 def test_forked_child_can_use_batch_kernels_after_the_parent(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("UNDERACTUATED2R_NUM_THREADS", "2")
-    x, tau = _batch(512)
+    x, tau = _batch(2048)
     expected = model.step(PARAMS, x, tau, 0.01, 8)  # the parent's pool now exists
     ctx = multiprocessing.get_context("fork")
     queue = ctx.Queue()
     child = ctx.Process(target=_child_step, args=(queue,))
     child.start()
+    result = queue.get(timeout=60)  # before join: a child blocks until its queued bytes are read
     child.join(timeout=60)
     assert child.exitcode == 0
-    assert queue.get(timeout=5) == expected.tobytes()
+    assert result == expected.tobytes()
 
 
 def test_concurrent_calls_from_threads(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("UNDERACTUATED2R_NUM_THREADS", "2")
-    x, tau = _batch(512)
+    x, tau = _batch(2048)
     expected = model.step(PARAMS, x, tau, 0.01, 8)
     results: list[np.ndarray] = []
     lock = threading.Lock()
@@ -118,7 +122,7 @@ def test_kernel_errors_reach_the_caller_and_leave_no_stale_result(
     monkeypatch.setenv("UNDERACTUATED2R_NUM_THREADS", "2")
     with pytest.raises(ArithmeticError, match=f"row {failing_row}"):
         model._over_rows(kernel, 1000, 32)
-    x, tau = _batch(512)  # the workers are still in step after the failure
+    x, tau = _batch(2048)  # the workers are still in step after the failure
     monkeypatch.setenv("UNDERACTUATED2R_NUM_THREADS", "1")
     serial = model.step(PARAMS, x, tau, 0.01, 8)
     monkeypatch.setenv("UNDERACTUATED2R_NUM_THREADS", "2")

@@ -68,11 +68,18 @@ def import_casadi() -> Any:
 
 
 def coefficient_key(params: ArmParameters | ArrayLike) -> tuple[float, ...]:
-    """The packed constants (a, b, d, b1, b2, c2, v_c) as a hashable tuple."""
+    """The physical constants (a, b, d, b1, b2, c2, v_c) as a hashable tuple.
+
+    Takes an :class:`ArmParameters`, its packed ``coefficients()`` (which append two
+    reciprocals for the kernels) or such a tuple.
+    """
     packed = params.coefficients() if isinstance(params, ArmParameters) else np.asarray(params, dtype=np.float64)
-    if packed.shape != (7,):
-        raise ValueError(f"params must be an ArmParameters or its 7 packed coefficients, got shape {packed.shape}")
-    return tuple(float(v) for v in packed)
+    if packed.shape not in ((7,), (ArmParameters().coefficients().size,)):
+        raise ValueError(
+            "params must be an ArmParameters, its packed coefficients() or the 7 constants "
+            f"(a, b, d, b1, b2, c2, v_c), got shape {packed.shape}"
+        )
+    return tuple(float(v) for v in packed[:7])
 
 
 def casadi_accelerations(params: ArmParameters | ArrayLike, x: Any, tau: Any) -> tuple[Any, Any]:
