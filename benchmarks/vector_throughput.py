@@ -8,7 +8,8 @@ vectorization_mode="vector_entry_point")``; the reference is ``vectorization_mod
 
 It also breaks one native step at ``--profile-n`` into its parts (the RK4 kernel with one
 thread and split over all, the observation kernel, the info dict, and the rest of
-``step``), in ns per arm-step, so a missed target comes with the profile that explains it.
+``step``), in ns per arm-step, from mid-episode states, so a missed target comes with the
+profile that explains it.
 """
 
 from __future__ import annotations
@@ -52,6 +53,8 @@ def profile(n: int) -> dict[str, float]:
     env = gym.make_vec("Underactuated2R-v0", num_envs=n, vectorization_mode="vector_entry_point").unwrapped
     env.reset(seed=0)
     actions = np.random.default_rng(0).uniform(-1, 1, (n, 1)).astype(np.float32)
+    for _ in range(300):  # profile mid-episode states (fast links), not the reset states
+        env.step(actions)
     t = env.template
     states, torques, out = env.states.copy(), actions[:, 0] * t.torque_limit, np.empty_like(env.states)
 
@@ -117,7 +120,12 @@ def main() -> None:
         "|---|---:|",
     ]
     lines += [f"| {k} | {v:.0f} |" for k, v in parts.items()]
-    lines += ["", "The RK4 kernel runs 8 substeps of 4 right-hand sides, each with a sin and a cos of q2."]
+    lines += [
+        "",
+        "The RK4 kernel runs 8 substeps of 4 right-hand sides per arm, stage by stage over blocks of "
+        f"{model._BLOCK} arms (vectorised); libm gives sin and cos of q2 once per step and the angle-addition "
+        "series the rest.",
+    ]
     if at_1024 is not None:
         lines[-1] += (
             f" 50x SyncVectorEnv at N = 1024 needs the whole step under about {1e9 / (50 * at_1024['sync']):.0f} ns per arm-step."
