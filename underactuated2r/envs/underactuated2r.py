@@ -203,6 +203,7 @@ class Underactuated2REnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._state = np.zeros(4)
         self._next_state = np.zeros(4)
         self._target = np.zeros(2)
+        self._target_features = target_features(self._target)
         self._time = 0.0
         self._steps = 0
         self._last_torque = 0.0
@@ -218,6 +219,7 @@ class Underactuated2REnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         initial, target = self.task_from_options(options, self.np_random)
         self._state[:] = initial
         self._target[:] = target
+        self._target_features = target_features(self._target)
         self._time = 0.0
         self._steps = 0
         self._last_torque = 0.0
@@ -349,7 +351,9 @@ class Underactuated2REnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     def _observe(self, clipped: bool) -> tuple[NDArray[np.float32], dict[str, Any]]:
         obs = np.empty(12, dtype=np.float32)
         error = np.empty(2)
-        _write_observation(self._state, self._target, self.speed_scale, self.max_speed, obs, error)
+        _write_observation(
+            self._state, self._target, self._target_features, self.speed_scale, self.max_speed, obs, error
+        )
         e1, e2 = error
         info = {
             "state": self._state.copy(),
@@ -434,10 +438,16 @@ class UniformBox(spaces.Box):
         return super().sample(mask, probability)
 
 
+def target_features(target: NDArray[np.float64]) -> NDArray[np.float32]:
+    """Observation entries 6-9, ``cos t1, sin t1, cos t2, sin t2``: fixed for an episode, so set at reset."""
+    t1, t2 = float(target[0]), float(target[1])
+    return np.array([math.cos(t1), math.sin(t1), math.cos(t2), math.sin(t2)], dtype=np.float32)
+
+
 @numba.njit(cache=True, inline="always")
 def _observation_row(
-    state: NDArray[np.float64], target: NDArray[np.float64], speed_scale: float, max_speed: float,
-    obs: NDArray[np.float32], error: NDArray[np.float64],
+    state: NDArray[np.float64], target: NDArray[np.float64], features: NDArray[np.float32],
+    speed_scale: float, max_speed: float, obs: NDArray[np.float32], error: NDArray[np.float64],
 ) -> None:  # fmt: skip
     q1, q2 = state[0], state[1]
     e1 = (target[0] - q1 + math.pi) % (2.0 * math.pi) - math.pi
@@ -445,28 +455,30 @@ def _observation_row(
     obs[0], obs[1], obs[2], obs[3] = math.cos(q1), math.sin(q1), math.cos(q2), math.sin(q2)
     obs[4] = min(max(state[2], -max_speed), max_speed) / speed_scale
     obs[5] = min(max(state[3], -max_speed), max_speed) / speed_scale
-    obs[6], obs[7] = math.cos(target[0]), math.sin(target[0])
-    obs[8], obs[9] = math.cos(target[1]), math.sin(target[1])
+    obs[6], obs[7], obs[8], obs[9] = features[0], features[1], features[2], features[3]
     obs[10], obs[11] = e1 / math.pi, e2 / math.pi
     error[0], error[1] = e1, e2
 
 
 @numba.njit(cache=True)
 def _write_observation(
-    state: NDArray[np.float64], target: NDArray[np.float64], speed_scale: float, max_speed: float,
-    obs: NDArray[np.float32], error: NDArray[np.float64],
+    state: NDArray[np.float64], target: NDArray[np.float64], features: NDArray[np.float32],
+    speed_scale: float, max_speed: float, obs: NDArray[np.float32], error: NDArray[np.float64],
 ) -> None:  # fmt: skip
-    _observation_row(state, target, speed_scale, max_speed, obs, error)
+    _observation_row(state, target, features, speed_scale, max_speed, obs, error)
 
 
 @numba.njit(cache=True)
 def write_observations(
-    states: NDArray[np.float64], targets: NDArray[np.float64], speed_scale: float, max_speed: float,
-    obs: NDArray[np.float32], errors: NDArray[np.float64],
+    states: NDArray[np.float64], targets: NDArray[np.float64], features: NDArray[np.float32],
+    speed_scale: float, max_speed: float, obs: NDArray[np.float32], errors: NDArray[np.float64],
 ) -> None:  # fmt: skip
-    """Batched observations ``(N, 12)`` and wrapped errors ``(N, 2)``: the same arithmetic as one env."""
+    """Batched observations ``(N, 12)`` and wrapped errors ``(N, 2)``: the same arithmetic as one env.
+
+    ``features`` ``(N, 4)`` are the targets' :func:`target_features`.
+    """
     for i in range(states.shape[0]):
-        _observation_row(states[i], targets[i], speed_scale, max_speed, obs[i], errors[i])
+        _observation_row(states[i], targets[i], features[i], speed_scale, max_speed, obs[i], errors[i])
 
 
 def _action_value(action: Any) -> float:

@@ -19,7 +19,7 @@ from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
 from underactuated2r import MAX_EPISODE_STEPS, model
-from underactuated2r.envs.underactuated2r import Underactuated2REnv, write_observations
+from underactuated2r.envs.underactuated2r import Underactuated2REnv, target_features, write_observations
 from underactuated2r.metrics import success_from_errors
 
 _AUTORESET_NAMES = {
@@ -82,6 +82,7 @@ class Underactuated2RVectorEnv(VectorEnv):
         self.states = np.zeros((n, 4))
         self._next_states = np.zeros((n, 4))
         self.targets = np.zeros((n, 2))
+        self._target_features = np.zeros((n, 4), dtype=np.float32)
         self._steps = np.zeros(n, dtype=np.int64)
         self._torques = np.zeros(n)
         self._autoreset = np.zeros(n, dtype=bool)
@@ -181,6 +182,7 @@ class Underactuated2RVectorEnv(VectorEnv):
         initial, target = self.template.task_from_options(options or None, self._rngs[i])
         self.states[i] = initial
         self.targets[i] = target
+        self._target_features[i] = target_features(self.targets[i])
         self._steps[i] = 0
         self._torques[i] = 0.0
 
@@ -200,7 +202,8 @@ class Underactuated2RVectorEnv(VectorEnv):
     def _observe(self) -> tuple[NDArray[np.float32], NDArray[np.float64]]:
         obs = np.empty((self.num_envs, 12), dtype=np.float32)
         errors = np.empty((self.num_envs, 2))
-        write_observations(self.states, self.targets, self.template.speed_scale, self.template.max_speed, obs, errors)
+        t = self.template
+        write_observations(self.states, self.targets, self._target_features, t.speed_scale, t.max_speed, obs, errors)
         return obs, errors
 
     def _infos(
