@@ -53,13 +53,14 @@ def test_small_batches_stay_on_the_calling_thread(monkeypatch: pytest.MonkeyPatc
         calls.append((start, stop))
 
     monkeypatch.setenv("UNDERACTUATED2R_NUM_THREADS", "4")
-    model._over_rows(kernel, 10, 32)  # 320 evaluations: not worth a thread
+    per_arm = 32 * model.BLOCK_EVALUATION_NS  # one env step of one arm, 8 RK4 substeps
+    model._over_rows(kernel, 10, per_arm)  # a few microseconds: not worth a thread
     assert calls == [(0, 10)]
     calls.clear()
-    model._over_rows(kernel, 256, 32)  # 8192 evaluations: one thread, just below the split
+    model._over_rows(kernel, 256, per_arm)  # the vector env at N = 256: measured faster on one thread
     assert calls == [(0, 256)]
     calls.clear()
-    model._over_rows(kernel, 4000, 32)
+    model._over_rows(kernel, 4000, per_arm)
     assert sorted(calls) == [(0, 1000), (1000, 2000), (2000, 3000), (3000, 4000)]
 
 
@@ -121,7 +122,7 @@ def test_kernel_errors_reach_the_caller_and_leave_no_stale_result(
 
     monkeypatch.setenv("UNDERACTUATED2R_NUM_THREADS", "2")
     with pytest.raises(ArithmeticError, match=f"row {failing_row}"):
-        model._over_rows(kernel, 1000, 32)
+        model._over_rows(kernel, 1000, 32 * model.BLOCK_EVALUATION_NS)
     x, tau = _batch(2048)  # the workers are still in step after the failure
     monkeypatch.setenv("UNDERACTUATED2R_NUM_THREADS", "1")
     serial = model.step(PARAMS, x, tau, 0.01, 8)

@@ -465,10 +465,14 @@ def _rk4_acceleration_batch(
 # --------------------------------------------------------------------------------------
 
 # A split costs 10-30 us of thread hand-off (more when the worker has gone to sleep between
-# env steps): below this many right-hand-side evaluations (about 4 ns each in the block
-# integrator) it costs more than it saves. Measured on the vector env: 256 arms (8192
-# evaluations) are faster on one thread, 1024 arms faster on two.
-PARALLEL_MIN_EVALUATIONS = 8192
+# env steps), so it pays only for a batch with more work than PARALLEL_MIN_NS. The work is
+# estimated from the right-hand-side evaluations and their measured cost: about 4 ns in the
+# block integrator's vectorised stages, about 20 ns in a scalar RK4 stage with libm sin and
+# cos. On the vector env this puts 256 arms (33 us) on one thread and 1024 arms on two,
+# which is what measurement says is faster.
+BLOCK_EVALUATION_NS = 4
+SCALAR_EVALUATION_NS = 20
+PARALLEL_MIN_NS = 40_000
 
 
 class _Worker:
@@ -512,10 +516,13 @@ def worker_threads() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
 
 
-def _over_rows(kernel: Callable[..., None], n: int, evaluations_per_row: int, *args: object) -> None:
-    """Run ``kernel(*args, start, stop)`` over rows ``0 .. n``, split across threads when it pays."""
+def _over_rows(kernel: Callable[..., None], n: int, ns_per_row: int, *args: object) -> None:
+    """Run ``kernel(*args, start, stop)`` over rows ``0 .. n``, split across threads when it pays.
+
+    ``ns_per_row`` is the estimated work of one row, in ns (see ``PARALLEL_MIN_NS``).
+    """
     global _WORKERS_PID
-    worth = n * evaluations_per_row // PARALLEL_MIN_EVALUATIONS
+    worth = n * ns_per_row // PARALLEL_MIN_NS
     threads = min(worker_threads(), n, worth) if worth > 1 else 1  # small batches skip the look-up
     if threads <= 1 or not _WORKERS_LOCK.acquire(blocking=False):
         # One batch at a time uses the workers; a concurrent caller runs on its own thread.
@@ -666,7 +673,8 @@ def step_batch_into(
     coefficients: FloatArray, states: FloatArray, torques: FloatArray, dt: float, substeps: int, out: FloatArray
 ) -> None:
     """Unchecked hot path of :func:`step` for a contiguous batch ``(N, 4)``; the vector env calls it."""
-    _over_rows(_rk4_torque_batch, states.shape[0], 4 * substeps, coefficients, states, torques, dt, substeps, out)
+    work = 4 * substeps * BLOCK_EVALUATION_NS
+    _over_rows(_rk4_torque_batch, states.shape[0], work, coefficients, states, torques, dt, substeps, out)
 
 
 def simulate(params: ArmParameters, state: ArrayLike, torques: ArrayLike, dt: float, substeps: int = 8) -> FloatArray:
@@ -710,7 +718,7 @@ def integrate_acceleration_polynomial(
     _over_rows(
         _rk4_acceleration_batch,
         n,
-        4 * int(n_steps),
+        4 * int(n_steps) * SCALAR_EVALUATION_NS,
         params.coefficients(),
         x,
         coeffs,
@@ -823,7 +831,7 @@ def rollout_acceleration_polynomial_zoh(
     states = np.empty((n, n_control + 1, STATE_DIM))
     torques = np.empty((n, n_control))
     _over_rows(
-        _zoh_polynomial_batch, n, n_control * (4 * int(substeps) + 1),
+        _zoh_polynomial_batch, n, n_control * (4 * int(substeps) * BLOCK_EVALUATION_NS + SCALAR_EVALUATION_NS),
         params.coefficients(), x, coeffs, float(period), float(dt), n_control, int(substeps), states, torques,
     )  # fmt: skip
     return (states[0], torques[0]) if single else (states, torques)
@@ -869,7 +877,7 @@ def step_jacobians(
     A = np.empty((x.shape[0], STATE_DIM, STATE_DIM))
     B = np.empty((x.shape[0], STATE_DIM))
     _over_rows(
-        _step_jacobian_batch, x.shape[0], 40 * int(substeps),
+        _step_jacobian_batch, x.shape[0], 40 * int(substeps) * BLOCK_EVALUATION_NS,
         params.coefficients(), x, tau, float(dt), int(substeps), float(eps), A, B,
     )  # fmt: skip
     return A, B
