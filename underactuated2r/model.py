@@ -307,6 +307,19 @@ def _stage_accelerations(p: tuple[float, ...], w: FloatArray, n: int, v1: FloatA
             kp[i] = _passive_acceleration_given_friction(p, s, c, v1[i], a, friction[i])
 
 
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def _accumulate_and_advance(w: FloatArray, n: int, step: float) -> None:
+    """Add a middle stage (weight 2) to the RK4 sums and set the next stage's point ``step`` along its slope."""
+    dq1, dq2, d, v1, v2, ka, kp = w[_W_DQ1], w[_W_DQ2], w[_W_SHIFT], w[_W_V1], w[_W_V2], w[_W_KA], w[_W_KP]
+    sum_q1, sum_q2, sum_dq1, sum_dq2 = w[_W_SUM_Q1], w[_W_SUM_Q2], w[_W_SUM_DQ1], w[_W_SUM_DQ2]
+    for i in range(n):
+        sum_q1[i] += 2.0 * v1[i]
+        sum_q2[i] += 2.0 * v2[i]
+        sum_dq1[i] += 2.0 * ka[i]
+        sum_dq2[i] += 2.0 * kp[i]
+        d[i], v1[i], v2[i] = step * v2[i], dq1[i] + step * ka[i], dq2[i] + step * kp[i]
+
+
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _rk4_block(p: FloatArray, w: FloatArray, n: int, h: float, substeps: int) -> None:
     """``substeps`` RK4 steps of length ``h`` for the ``n`` arms in scratch ``w`` (rows ``_W_Q1 .. _W_TAU2``), in place."""
@@ -328,19 +341,9 @@ def _rk4_block(p: FloatArray, w: FloatArray, n: int, h: float, substeps: int) ->
             sum_q1[i], sum_q2[i], sum_dq1[i], sum_dq2[i] = dq1[i], dq2[i], ka[i], kp[i]
             d[i], v1[i], v2[i] = half * dq2[i], dq1[i] + half * ka[i], dq2[i] + half * kp[i]
         _stage_accelerations(pc, w, n, v1, v2)  # stage 2, at the midpoint along stage 1's slope
-        for i in range(n):
-            sum_q1[i] += 2.0 * v1[i]
-            sum_q2[i] += 2.0 * v2[i]
-            sum_dq1[i] += 2.0 * ka[i]
-            sum_dq2[i] += 2.0 * kp[i]
-            d[i], v1[i], v2[i] = half * v2[i], dq1[i] + half * ka[i], dq2[i] + half * kp[i]
+        _accumulate_and_advance(w, n, half)
         _stage_accelerations(pc, w, n, v1, v2)  # stage 3, at the midpoint along stage 2's slope
-        for i in range(n):
-            sum_q1[i] += 2.0 * v1[i]
-            sum_q2[i] += 2.0 * v2[i]
-            sum_dq1[i] += 2.0 * ka[i]
-            sum_dq2[i] += 2.0 * kp[i]
-            d[i], v1[i], v2[i] = h * v2[i], dq1[i] + h * ka[i], dq2[i] + h * kp[i]
+        _accumulate_and_advance(w, n, h)
         _stage_accelerations(pc, w, n, v1, v2)  # stage 4, at the end along stage 3's slope
         for i in range(n):
             q1[i] += h / 6.0 * (sum_q1[i] + v1[i])
