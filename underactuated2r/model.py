@@ -234,14 +234,18 @@ def _passive_batch(p: FloatArray, x: FloatArray, ddq1: FloatArray, out: FloatArr
 # only integrator of the torque-driven model; every stepping path (single env, vector env,
 # planner rollouts, Jacobians) runs it on a block of arms laid out one quantity per row.
 #
-# Two things make it fast without changing the method. Stage-major order (one stage for all
-# arms of a block, then the next) gives the CPU independent work to overlap, where one arm
-# alone is a chain of dependent divisions. And the stage angles are close to the substep's
-# start angle (|offset| = |h dq2| is a few milliradians), so their sine and cosine come from
-# the angle-addition formula with short Taylor series for the offset instead of libm calls:
-# sin and cos were 70 % of the old kernel. The series below are exact to < 1e-20 for
-# |offset| <= TRIG_SHIFT_LIMIT; larger offsets fall back to libm, and libm re-anchors the
-# carried sine and cosine every TRIG_ANCHOR_SUBSTEPS substeps, so rounding cannot build up.
+# Three things make it fast (710 -> 126 ns per arm-step) without changing the method:
+# - Stage-major order (one stage for all arms of a block, then the next) gives the CPU
+#   independent work, where one arm alone is a chain of dependent divisions.
+# - The stage angles are close to the substep's start angle (|offset| = |h dq2| is a few
+#   milliradians), so their sine and cosine come from the angle-addition formula with
+#   Taylor series for the offset instead of libm calls, which were 70 % of the old kernel.
+#   The series are exact to < 3e-20 for |offset| <= TRIG_SHIFT_LIMIT; larger offsets fall
+#   back to libm, and libm re-anchors the carried values every TRIG_ANCHOR_SUBSTEPS.
+# - The compiler vectorises each stage across arms. That needs a loop free of calls and
+#   branches: hence numpy's error model (Python's puts a zero-division branch on every
+#   division), the Coulomb tanh in a loop of its own, the libm fallback counted in the
+#   loop and run after it, and the coefficients held in a tuple (see _rk4_block).
 # --------------------------------------------------------------------------------------
 
 TRIG_SHIFT_LIMIT = 0.5
