@@ -366,15 +366,12 @@ def _rk4_block(p: FloatArray, w: FloatArray, n: int, h: float, substeps: int) ->
 
 
 @numba.njit(cache=True, inline="always")
-def _load_block(w: FloatArray, x: FloatArray, tau: FloatArray, start: int, n: int) -> None:
+def _load_block(w: FloatArray, x: FloatArray, start: int, n: int) -> None:
+    """States ``x[start : start + n]`` into the block, both torques zero (callers set them)."""
     for i in range(n):
-        w[_W_Q1, i], w[_W_Q2, i], w[_W_DQ1, i], w[_W_DQ2, i] = (
-            x[start + i, 0],
-            x[start + i, 1],
-            x[start + i, 2],
-            x[start + i, 3],
-        )
-        w[_W_TAU, i], w[_W_TAU2, i] = tau[start + i], 0.0
+        w[_W_Q1, i], w[_W_Q2, i] = x[start + i, 0], x[start + i, 1]
+        w[_W_DQ1, i], w[_W_DQ2, i] = x[start + i, 2], x[start + i, 3]
+        w[_W_TAU, i], w[_W_TAU2, i] = 0.0, 0.0
 
 
 @numba.njit(cache=True, inline="always")
@@ -391,7 +388,8 @@ def _rk4_torque_batch(
     w = np.empty((_SCRATCH_ROWS, max(1, min(_BLOCK, stop - start))))
     for first in range(start, stop, _BLOCK):
         n = min(_BLOCK, stop - first)
-        _load_block(w, x, tau, first, n)
+        _load_block(w, x, first, n)
+        w[_W_TAU, :n] = tau[first : first + n]
         _rk4_block(p, w, n, dt / substeps, substeps)
         _store_block(w, out, first, n)
 
@@ -796,7 +794,7 @@ def _zoh_polynomial_batch(
     w = np.empty((_SCRATCH_ROWS, max(1, min(_BLOCK, stop - start))))
     for first in range(start, stop, _BLOCK):
         n = min(_BLOCK, stop - first)
-        _load_block(w, x, torques[:, 0], first, n)  # the torque row is overwritten before use
+        _load_block(w, x, first, n)
         _store_block(w, states[:, 0], first, n)
         for k in range(n_control):
             for j in range(n):
