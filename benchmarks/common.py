@@ -7,6 +7,7 @@ import json
 import os
 import platform
 import shlex
+import subprocess
 import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -32,8 +33,30 @@ def cpu_model() -> str:
     return platform.processor() or "unknown"
 
 
+def git_revision() -> dict[str, Any]:
+    """The checkout's commit and whether tracked files differ from it (``dirty``); unknown outside git.
+
+    Files under ``benchmarks/results/`` are left out of the dirty check: a benchmark that
+    rewrites its own results file must not mark the next benchmark's run as dirty.
+    """
+    root = Path(__file__).resolve().parents[1]
+
+    def git(*args: str) -> str | None:
+        try:
+            done = subprocess.run(["git", *args], cwd=root, capture_output=True, text=True, timeout=30, check=True)
+        except (OSError, subprocess.SubprocessError):
+            return None
+        return done.stdout.strip()
+
+    commit = git("rev-parse", "HEAD")
+    if commit is None:
+        return {"commit": "unknown", "dirty": None}
+    status = git("status", "--porcelain", "--untracked-files=no", "--", ".", ":(exclude)benchmarks/results")
+    return {"commit": commit, "dirty": bool(status)}
+
+
 def machine_record() -> dict[str, Any]:
-    """Who, where and how: the exact command, date, CPU, cores and package versions."""
+    """Who, where and how: the exact command, date, git commit, CPU, cores and package versions."""
     versions = {}
     for name in PACKAGES:
         try:
@@ -43,6 +66,7 @@ def machine_record() -> dict[str, Any]:
     return {
         "command": "python " + " ".join(shlex.quote(a) for a in sys.argv),
         "date": _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
+        "git": git_revision(),
         "platform": platform.platform(),
         "python": platform.python_version(),
         "cpu": cpu_model(),
@@ -52,19 +76,29 @@ def machine_record() -> dict[str, Any]:
 
 
 def machine_markdown(record: dict[str, Any]) -> str:
+    """The machine record as a Markdown list, the commit with ``(dirty)`` when the tree had changes."""
     packages = ", ".join(f"{k} {v}" for k, v in record["packages"].items())
+    revision = record["git"]
+    commit = f"`{revision['commit']}`" + (" (dirty: uncommitted changes)" if revision["dirty"] else "")
     return (
-        f"- Command: `{record['command']}`\n- Date: {record['date']}\n"
+        f"- Command: `{record['command']}`\n- Date: {record['date']}\n- Git commit: {commit}\n"
         f"- Machine: {record['cpu']}, {record['cores']} cores, {record['platform']}, Python {record['python']}\n"
         f"- Packages: {packages}\n"
     )
 
 
-def write_results(name: str, markdown: str, data: dict[str, Any]) -> tuple[Path, Path]:
-    """Write ``results/<name>.md`` and ``results/<name>.json``; both carry the machine record."""
-    RESULTS.mkdir(parents=True, exist_ok=True)
+def csv_header(record: dict[str, Any]) -> str:
+    """The machine record as ``# key: value`` comment lines, for the top of a CSV file."""
+    flat = {**record, "git": f"{record['git']['commit']} dirty={record['git']['dirty']}"}
+    flat["packages"] = ", ".join(f"{k} {v}" for k, v in record["packages"].items())
+    return "".join(f"# {key}: {value}\n" for key, value in flat.items())
+
+
+def write_results(name: str, markdown: str, data: dict[str, Any], folder: Path = RESULTS) -> tuple[Path, Path]:
+    """Write ``<folder>/<name>.md`` and ``<folder>/<name>.json``; both carry the machine record."""
+    folder.mkdir(parents=True, exist_ok=True)
     record = machine_record()
-    md_path, json_path = RESULTS / f"{name}.md", RESULTS / f"{name}.json"
+    md_path, json_path = folder / f"{name}.md", folder / f"{name}.json"
     md_path.write_text(markdown.rstrip() + "\n\n## Machine\n\n" + machine_markdown(record))
     json_path.write_text(json.dumps({"machine": record, **data}, indent=2, default=float) + "\n")
     return md_path, json_path

@@ -14,12 +14,7 @@ from __future__ import annotations
 
 import argparse
 import csv
-import datetime as dt
-import importlib.metadata
 import math
-import os
-import platform
-import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -35,38 +30,15 @@ from underactuated2r.model import ArmParameters
 from underactuated2r.plotting import plot_trajectory
 from underactuated2r.tasks import EVALUATION_SEED, Task, paper_cases, random_suite
 
-from common import warm_up_planner  # benchmarks/common.py: the script's own folder is on sys.path
+from common import (  # benchmarks/common.py: the script's own folder is on sys.path
+    csv_header,
+    machine_record,
+    warm_up_planner,
+    write_results,
+)
 
 RESULTS = Path(__file__).resolve().parent / "results"
 MISMATCH_FIELDS = ("m2", "l1", "lc2", "I2")
-
-
-def machine() -> dict[str, str]:
-    cpu = platform.processor() or "unknown"
-    try:
-        with open("/proc/cpuinfo") as f:
-            cpu = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
-    except (OSError, StopIteration):
-        pass
-    versions = {}
-    for pkg in ("numpy", "scipy", "numba", "gymnasium"):
-        try:
-            versions[pkg] = importlib.metadata.version(pkg)
-        except importlib.metadata.PackageNotFoundError:
-            versions[pkg] = "missing"
-    return {
-        "command": " ".join([os.path.basename(sys.executable), *sys.argv]),
-        "date": dt.datetime.now().isoformat(timespec="seconds"),
-        "platform": platform.platform(),
-        "python": platform.python_version(),
-        "cpu": cpu,
-        "cores": str(os.cpu_count()),
-        "packages": ", ".join(f"{k} {v}" for k, v in versions.items()),
-    }
-
-
-def header_lines(meta: dict[str, str]) -> list[str]:
-    return [f"# {k}: {v}" for k, v in meta.items()]
 
 
 def mismatch_factory(seed: int) -> Callable[[int, Task], gym.Env]:
@@ -93,12 +65,12 @@ def cycle_rows(result: EvaluationResult, suite: str) -> list[dict[str, Any]]:
     return rows
 
 
-def write_csv(path: Path, rows: list[dict[str, Any]], meta: dict[str, str]) -> None:
+def write_csv(path: Path, rows: list[dict[str, Any]], meta: dict[str, Any]) -> None:
     keys: list[str] = []
     for row in rows:
         keys += [k for k in row if k not in keys]
     with open(path, "w", newline="") as f:
-        f.write("\n".join(header_lines(meta)) + "\n")
+        f.write(csv_header(meta))
         writer = csv.DictWriter(f, fieldnames=keys)
         writer.writeheader()
         writer.writerows(rows)
@@ -121,7 +93,7 @@ def main() -> None:
     args = parser.parse_args()
     n_random, n_mismatch = (20, 10) if args.quick else (args.n_random, args.n_mismatch)
     args.out.mkdir(parents=True, exist_ok=True)
-    meta = machine()
+    meta = machine_record()
     started = time.perf_counter()
     progress = True
 
@@ -179,8 +151,7 @@ def main() -> None:
     lines = [
         "# SteeringExpert benchmark (issue 3)",
         "",
-        *[f"- {k}: `{v}`" if k == "command" else f"- {k}: {v}" for k, v in meta.items()],
-        f"- wall time: {elapsed:.0f} s",
+        f"- wall time: {elapsed:.0f} s (machine and git commit at the end)",
         "- env defaults: dt = 0.01 s, 8 RK4 substeps, torque limit 5 N m, 10 s episodes; expert defaults "
         "(T = 1 s, eta = 0, 8 Legendre terms).",
         "",
@@ -222,8 +193,10 @@ def main() -> None:
         "|e| <= 0.01 rad, |dtheta| <= 0.05 rad/s until the episode ends. A correction cycle leaves the "
         "tolerance while it runs, so every extra cycle adds its period to the convergence time.",
     ]
-    (args.out / "expert.md").write_text("\n".join(lines) + "\n")
-    print("\n".join(lines))
+    summaries = {"paper": paper.summary, "random": exact.summary, "mismatch_on": mis_on.summary}
+    summaries["mismatch_off"] = mis_off.summary
+    md_path, _ = write_results("expert", "\n".join(lines), {"summaries": summaries, "paper": paper.rows()}, args.out)
+    print(md_path.read_text())
 
 
 if __name__ == "__main__":

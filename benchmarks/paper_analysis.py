@@ -7,16 +7,12 @@ Usage: ``python benchmarks/paper_analysis.py [--theta2 0.5] [--H 1.5]``; writes
 from __future__ import annotations
 
 import argparse
-import datetime as _dt
-import os
-import platform
 import sys
 import time
-from pathlib import Path
 
 from underactuated2r.analysis.report import format_report
 
-RESULTS = Path(__file__).resolve().parent / "results"
+from common import RESULTS, machine_markdown, machine_record  # the script's own folder is on sys.path
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -30,9 +26,7 @@ def main(argv: list[str] | None = None) -> int:
     header = [
         "# Seed-paper analysis (Sections 3-5)",
         "",
-        f"- command: `python benchmarks/paper_analysis.py {' '.join(args_list)}`".rstrip(),
-        f"- date: {_dt.datetime.now(_dt.timezone.utc).isoformat(timespec='seconds')}",
-        f"- machine: {platform.platform()}, Python {platform.python_version()}, {os.cpu_count()} CPUs",
+        *machine_markdown(machine_record()).splitlines(),
         f"- wall time: {time.perf_counter() - started:.1f} s",
         "",
         "```text",

@@ -11,10 +11,7 @@ from __future__ import annotations
 
 import argparse
 import csv
-import datetime as _dt
 import math
-import os
-import platform
 import sys
 import time
 from pathlib import Path
@@ -28,15 +25,14 @@ from underactuated2r.evaluation import EvaluationResult, evaluate_policy
 from underactuated2r.plotting import PANELS, plot_trajectory
 from underactuated2r.tasks import paper_cases, random_suite
 
-RESULTS = Path(__file__).resolve().parent / "results"
+from common import RESULTS, machine_markdown, machine_record  # the script's own folder is on sys.path
+
 EXPERT_PLACEHOLDER = "PLACEHOLDER: run `python benchmarks/paper_scheme.py --expert` to fill this row"
 
 
-def provenance(argv: list[str]) -> list[str]:
+def provenance() -> list[str]:
     return [
-        f"- command: `python benchmarks/paper_scheme.py {' '.join(argv)}`".rstrip(),
-        f"- date: {_dt.datetime.now(_dt.timezone.utc).isoformat(timespec='seconds')}",
-        f"- machine: {platform.platform()}, Python {platform.python_version()}, {os.cpu_count()} CPUs",
+        *machine_markdown(machine_record()).splitlines(),
         f"- underactuated2r {underactuated2r.__version__}; env defaults (dt 0.01 s, 4 RK4 substeps, torque limit 2 N m, 10 s)",
     ]
 
@@ -157,7 +153,7 @@ def main(argv: list[str] | None = None) -> int:
     lines = [
         "# The paper's steering scheme: closed-loop results",
         "",
-        *provenance(args_list),
+        *provenance(),
         f"- wall time: {elapsed:.1f} s",
         "",
     ]

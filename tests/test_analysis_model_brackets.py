@@ -6,7 +6,8 @@ import math
 
 import numpy as np
 import pytest
-import sympy as sp
+
+sp = pytest.importorskip("sympy", reason='the symbolic analysis needs the "analysis" extra (sympy)')
 
 from underactuated2r import model
 from underactuated2r.analysis import properties

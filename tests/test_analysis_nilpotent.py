@@ -5,7 +5,8 @@ from __future__ import annotations
 import math
 
 import pytest
-import sympy as sp
+
+sp = pytest.importorskip("sympy", reason='the symbolic analysis needs the "analysis" extra (sympy)')
 
 from underactuated2r.analysis import nilpotent
 from underactuated2r.analysis.symbolic import H_SYMBOL, STATE_SYMBOLS, reduced_fields

@@ -5,7 +5,8 @@ from __future__ import annotations
 from fractions import Fraction
 
 import pytest
-import sympy as sp
+
+sp = pytest.importorskip("sympy", reason='the symbolic analysis needs the "analysis" extra (sympy)')
 
 from underactuated2r.analysis import paper_equations as pe
 from underactuated2r.analysis import report

@@ -7,6 +7,8 @@ import math
 import numpy as np
 import pytest
 
+pytest.importorskip("sympy", reason='the symbolic analysis needs the "analysis" extra (sympy)')
+
 from underactuated2r import model
 from underactuated2r.analysis import properties
 

@@ -9,19 +9,19 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
 
-pytest.importorskip("stable_baselines3")
-pytest.importorskip("sb3_contrib")
+yaml = pytest.importorskip("yaml", reason='the RL baselines need the "rl" extra (pyyaml, stable-baselines3)')
+pytest.importorskip("stable_baselines3", reason='the RL baselines need the "rl" extra (pyyaml, stable-baselines3)')
+pytest.importorskip("sb3_contrib", reason='the RL baselines need the "rl" extra (pyyaml, stable-baselines3)')
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "baselines"))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-import train  # noqa: E402  (baselines/train.py, a script)
+import train  # baselines/train.py, a script
 
-from underactuated2r.evaluation import evaluate_policy, paper_cases  # noqa: E402
-from underactuated2r.evaluation.agents import SB3Agent  # noqa: E402
+from underactuated2r.evaluation import evaluate_policy, paper_cases
+from underactuated2r.evaluation.agents import SB3Agent
 
 
 @pytest.mark.parametrize("algo", ["ppo", "sac", "td3", "tqc", "her", "residual"])

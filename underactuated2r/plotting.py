@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from underactuated2r._validate import finite
 from underactuated2r.metrics import joint_errors
 
 PANELS = ("error", "speed", "acceleration", "torque")
@@ -104,8 +105,8 @@ def trajectory_figure(
     unknown = [p for p in panels if p not in PANELS]
     if unknown or not panels:
         raise ValueError(f"panels must be a non-empty sequence of {PANELS}, got {list(panels)!r}")
-    if window is not None and not (np.isfinite(window) and window > 0):
-        raise ValueError(f"window must be a finite number of seconds > 0, got {window!r}")
+    if window is not None:
+        finite("window (s)", window, low=0.0, low_open=True)
 
     tgt = np.asarray(target, dtype=np.float64)
     errors = joint_errors(x, tgt)

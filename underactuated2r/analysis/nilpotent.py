@@ -30,6 +30,7 @@ import sympy as sp
 from scipy.integrate import solve_ivp
 
 from underactuated2r import model
+from underactuated2r._validate import finite, positive
 from underactuated2r.analysis.lie import (
     BracketCache,
     BracketWord,
@@ -241,10 +242,8 @@ PAPER_BASIS: tuple[BracketWord, ...] = (1, (0, 1), (1, (0, 1)), (0, (1, (0, 1)))
 
 
 def validate_regular_point(theta20: float, H: float) -> None:
-    if not (isinstance(H, (int, float, np.floating)) and math.isfinite(H) and H > 0):
-        raise ValueError(f"H must be a finite number > 0, got {H!r}")
-    if not (isinstance(theta20, (int, float, np.floating)) and math.isfinite(theta20)):
-        raise ValueError(f"theta20 must be a finite number (rad), got {theta20!r}")
+    positive("H", H)
+    finite("theta20 (rad)", theta20)
     r = math.fmod(abs(theta20), math.pi / 2)
     if min(r, math.pi / 2 - r) < 1e-6:
         raise ValueError(

@@ -17,6 +17,7 @@ import sympy as sp
 from numpy.typing import NDArray
 
 from underactuated2r import model
+from underactuated2r._validate import finite, positive
 from underactuated2r.analysis.lie import (
     BracketCache,
     BracketWord,
@@ -44,14 +45,12 @@ EQ11_WORDS: dict[str, BracketWord] = {
 
 
 def validate_H(H: float) -> float:
-    if not (isinstance(H, (int, float, np.floating)) and math.isfinite(H) and H > 0):
-        raise ValueError(f"H must be a finite number > 0, got {H!r}")
+    positive("H", H)
     return float(H)
 
 
 def validate_theta2(theta2_value: float) -> float:
-    if not (isinstance(theta2_value, (int, float, np.floating)) and math.isfinite(theta2_value)):
-        raise ValueError(f"theta2 must be a finite number (rad), got {theta2_value!r}")
+    finite("theta2 (rad)", theta2_value)
     return float(theta2_value)
 
 

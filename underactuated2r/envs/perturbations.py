@@ -38,6 +38,7 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
+from underactuated2r._validate import finite, integer
 from underactuated2r.envs.underactuated2r import Underactuated2REnv, _action_value
 from underactuated2r.model import ArmParameters
 
@@ -55,19 +56,12 @@ __all__ = [
 _PARAMETER_NAMES = tuple(f.name for f in dataclasses.fields(ArmParameters))
 
 
-def _check_number(name: str, value: Any, low: float, high: float = math.inf, *, low_open: bool = False) -> float:
-    ok_type = not isinstance(value, bool) and isinstance(value, (int, float, np.floating, np.integer))
-    if ok_type and math.isfinite(value) and (value > low if low_open else value >= low) and value <= high:
-        return float(value)
-    bracket = "(" if low_open else "["
-    upper = "inf)" if math.isinf(high) else f"{high}]"
-    raise ValueError(f"{name} must be a finite number in {bracket}{low}, {upper}, got {value!r}")
+def _check_number(name: str, value: Any, low: float, high: float | None = None, *, low_open: bool = False) -> float:
+    return finite(name, value, low=low, high=high, low_open=low_open)
 
 
 def _check_steps(name: str, value: Any) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not 0 <= value <= 1000:
-        raise ValueError(f"{name} must be an integer in [0, 1000] control steps, got {value!r}")
-    return int(value)
+    return integer(f"{name} (control steps)", value, low=0, high=1000)
 
 
 def _base(env: gym.Env) -> Underactuated2REnv:

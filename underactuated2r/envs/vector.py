@@ -19,6 +19,7 @@ from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
 from underactuated2r import MAX_EPISODE_STEPS, model
+from underactuated2r._validate import choice, integer
 from underactuated2r.envs.underactuated2r import Underactuated2REnv, target_features, write_observations
 from underactuated2r.metrics import success_from_errors
 
@@ -54,17 +55,13 @@ class Underactuated2RVectorEnv(VectorEnv):
         render_mode: str | None = None,
         **env_kwargs: Any,
     ) -> None:
-        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
-            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
-        if max_episode_steps is not None and (
-            not isinstance(max_episode_steps, (int, np.integer)) or max_episode_steps < 1
-        ):
-            raise ValueError(f"max_episode_steps must be an integer >= 1 or None, got {max_episode_steps!r}")
+        integer("num_envs", num_envs, low=1)
+        if max_episode_steps is not None:
+            integer("max_episode_steps", max_episode_steps, low=1)
         mode = _AUTORESET_NAMES.get(str(autoreset_mode).lower()) if isinstance(autoreset_mode, str) else autoreset_mode
         if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
-            raise ValueError(f"autoreset_mode must be 'next_step' or 'same_step', got {autoreset_mode!r}")
-        if render_mode not in (None, "rgb_array"):
-            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+            raise ValueError(f"autoreset_mode must be one of 'next_step', 'same_step', got {autoreset_mode!r}")
+        choice("render_mode", render_mode, (None, "rgb_array"))
         # One validated single env holds the configuration, spaces, task sampler and reward.
         self.template = Underactuated2REnv(render_mode=render_mode, **env_kwargs)
         self.num_envs = int(num_envs)
