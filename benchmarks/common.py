@@ -94,8 +94,9 @@ def csv_header(record: dict[str, Any]) -> str:
     return "".join(f"# {key}: {value}\n" for key, value in flat.items())
 
 
-def write_results(name: str, markdown: str, data: dict[str, Any], folder: Path = RESULTS) -> tuple[Path, Path]:
-    """Write ``<folder>/<name>.md`` and ``<folder>/<name>.json``; both carry the machine record."""
+def write_results(name: str, markdown: str, data: dict[str, Any], folder: Path | None = None) -> tuple[Path, Path]:
+    """Write ``<folder>/<name>.md`` and ``<folder>/<name>.json`` (default ``RESULTS``); both carry the machine record."""
+    folder = RESULTS if folder is None else folder
     folder.mkdir(parents=True, exist_ok=True)
     record = machine_record()
     md_path, json_path = folder / f"{name}.md", folder / f"{name}.json"
