@@ -1,4 +1,4 @@
-"""The physical limit (issue 9): time-optimal rest-to-rest times, the expert's ratio to them, and an MPC baseline.
+"""The physical limit: time-optimal rest-to-rest times, the expert's ratio to them, and an MPC baseline.
 
 Usage::
 
@@ -166,7 +166,7 @@ def main() -> None:
         return float(np.median(v)) if v.size else math.nan
 
     rand = list(range(3, len(rows)))
-    md = ["# The physical limit: time-optimal rest-to-rest maneuvers, the expert and an MPC (issue 9)", ""]
+    md = ["# The physical limit: time-optimal rest-to-rest maneuvers, the expert and an MPC", ""]
     md += [
         f"Default env (torque limit 5 N m, dt = 0.01 s, 8 RK4 substeps). Tasks: the paper's 3 cases and "
         f"`random_suite({n_random}, seed={EVALUATION_SEED})`; the MPC runs on the 3 cases and the first "

@@ -101,7 +101,7 @@ def main() -> None:
     lines = [
         "# Vector env throughput (env-steps/s)",
         "",
-        "Targets (issue 6): native at N = 1024 >= 1,000,000 env-steps/s and >= 50x SyncVectorEnv at the same N.",
+        "Targets: native at N = 1024 >= 1,000,000 env-steps/s and >= 50x SyncVectorEnv at the same N.",
         "",
         "| N | native (env-steps/s) | SyncVectorEnv (env-steps/s) | native / sync |",
         "|---:|---:|---:|---:|",
@@ -123,7 +123,7 @@ def main() -> None:
     lines += [
         "",
         "The RK4 kernel runs 8 substeps of 4 right-hand sides per arm, stage by stage over blocks of "
-        f"{model._BLOCK} arms (vectorised); libm gives sin and cos of q2 once per step and the angle-addition "
+        f"{model._kernels._BLOCK} arms (vectorised); libm gives sin and cos of q2 once per step and the angle-addition "
         "series the rest.",
     ]
     if at_1024 is not None:

@@ -1,4 +1,4 @@
-"""Bad input anywhere in the package raises ``ValueError`` whose message names the field and what is allowed (issue 8)."""
+"""Bad input anywhere in the package raises ``ValueError`` whose message names the field and what is allowed."""
 
 from __future__ import annotations
 
@@ -141,9 +141,9 @@ def test_bad_reset_options_name_the_key(options: object, message: str) -> None:
 @pytest.mark.parametrize(
     ("kwargs", "message"),
     [
-        ({"dt": 0.0}, r"dt must be a finite number in \(0, 1\] s, got 0.0"),
-        ({"dt": -0.01}, r"dt must be a finite number in \(0, 1\] s, got -0.01"),
-        ({"dt": math.inf}, r"dt must be a finite number in \(0, 1\] s"),
+        ({"dt": 0.0}, r"dt must be a finite number in \(0, 1\], got 0.0"),
+        ({"dt": -0.01}, r"dt must be a finite number in \(0, 1\], got -0.01"),
+        ({"dt": math.inf}, r"dt must be a finite number in \(0, 1\]"),
         ({"substeps": 0}, r"substeps must be an integer in \[1, 1000\], got 0"),
         ({"substeps": -4}, r"substeps must be an integer in \[1, 1000\], got -4"),
         ({"substeps": 2.5}, r"substeps must be an integer in \[1, 1000\], got 2.5"),

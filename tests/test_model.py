@@ -10,20 +10,12 @@ from scipy.integrate import solve_ivp
 
 from underactuated2r import model
 from underactuated2r.model import ArmParameters
+from underactuated2r.model._kernels import _shifted_by_series
+
+from reference_dynamics import paper_matrices, rk4_step
 
 P = ArmParameters()
 RNG_STATES = np.random.default_rng(7).uniform([-3, -3, -4, -4], [3, 3, 4, 4], size=(6, 4))
-
-
-def paper_matrices(p: ArmParameters, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """M and h exactly as printed under Eq. (1), written independently of the model module."""
-    q2, dq1, dq2 = x[1], x[2], x[3]
-    m11 = p.I1 + p.I2 + p.m1 * p.lc1**2 + p.m2 * (p.l1**2 + p.lc2**2) + 2 * p.m2 * p.l1 * p.lc2 * math.cos(q2)
-    m12 = p.I2 + p.m2 * p.lc2**2 + p.m2 * p.l1 * p.lc2 * math.cos(q2)
-    m22 = p.I2 + p.m2 * p.lc2**2
-    h1 = -p.m2 * p.l1 * p.lc2 * math.sin(q2) * (2 * dq1 * dq2 + dq2**2)
-    h2 = p.m2 * p.l1 * p.lc2 * math.sin(q2) * dq1**2
-    return np.array([[m11, m12], [m12, m22]]), np.array([h1, h2])
 
 
 @pytest.mark.parametrize("x", RNG_STATES)
@@ -128,6 +120,21 @@ def test_batch_equals_single_calls() -> None:
     assert np.array_equal(out, batch[0])
 
 
+def test_step_into_carries_a_torque_on_the_passive_joint() -> None:
+    x, tau1, tau2 = np.array([0.3, 0.9, 1.5, -2.0]), 0.4, -0.15
+    expected = rk4_step(P, x, tau1, tau2, 0.01, 8)
+    out = np.empty(4)
+    model.step_into(P.coefficients(), x, tau1, 0.01, 8, out, passive_torque=tau2)
+    np.testing.assert_allclose(out, expected, rtol=0, atol=1e-12)
+    # Without the passive torque the step differs by far more than rounding.
+    assert np.max(np.abs(out - rk4_step(P, x, tau1, 0.0, 0.01, 8))) > 1e-4
+    with pytest.warns(DeprecationWarning, match="step_into"):
+        deprecated = model.step_generalized_into
+    moved = np.empty(4)
+    deprecated(P.coefficients(), x, tau1, tau2, 0.01, 8, moved)
+    np.testing.assert_allclose(moved, expected, rtol=0, atol=1e-12)
+
+
 def test_acceleration_polynomial_matches_torque_integration() -> None:
     """The planner's PFL integrator agrees with torque-driven RK4 under the torque that realises u(t)."""
     coeffs = np.array([0.0, 30.0, -60.0, 25.0])
@@ -188,22 +195,6 @@ def test_uniform_rods_and_scaling() -> None:
 # --- The block integrator: RK4 itself, with the stage angles' sin and cos carried -------
 
 
-def _plain_rk4_step(params: ArmParameters, x: np.ndarray, tau1: float, tau2: float, dt: float, substeps: int):
-    """Textbook RK4 on ``generalized_accelerations`` (libm sin and cos at every stage): the reference."""
-
-    def f(y: np.ndarray) -> np.ndarray:
-        return np.concatenate([y[2:], model.generalized_accelerations(params, y, tau1, tau2)])
-
-    h = dt / substeps
-    for _ in range(substeps):
-        k1 = f(x)
-        k2 = f(x + 0.5 * h * k1)
-        k3 = f(x + 0.5 * h * k2)
-        k4 = f(x + h * k3)
-        x = x + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-    return x
-
-
 @pytest.mark.parametrize(
     ("params", "tau2", "dt", "substeps", "speed"),
     [
@@ -219,9 +210,10 @@ def test_block_integrator_is_rk4(params: ArmParameters, tau2: float, dt: float, 
     for _ in range(20):
         x = np.concatenate([rng.uniform(-np.pi, np.pi, 2), rng.uniform(-speed, speed, 2)])
         tau = float(rng.uniform(-0.5, 0.5))
-        expected = _plain_rk4_step(params, x, tau, tau2, dt, substeps)
+        expected = rk4_step(params, x, tau, tau2, dt, substeps)
         got = model.step_generalized(params, x, tau, tau2, dt, substeps)
-        # Both are RK4; they differ only by rounding (the carried sin/cos are within a few ulp).
+        # Both are RK4 on Eq. (1); they differ only by rounding (the carried sin/cos are within
+        # a few ulp, and the reference solves M ddq = rhs where the kernel eliminates ddq2).
         np.testing.assert_allclose(got, expected, rtol=0, atol=1e-12 * max(1.0, float(np.abs(expected).max())))
 
 
@@ -229,7 +221,7 @@ def test_shifted_sine_and_cosine_match_libm() -> None:
     rng = np.random.default_rng(3)
     q = rng.uniform(-50.0, 50.0, 20000)
     d = rng.uniform(-model.TRIG_SHIFT_LIMIT, model.TRIG_SHIFT_LIMIT, q.size)
-    got = np.array([model._shifted_by_series(math.sin(a), math.cos(a), b) for a, b in zip(q, d, strict=True)])
+    got = np.array([_shifted_by_series(math.sin(a), math.cos(a), b) for a, b in zip(q, d, strict=True)])
     # The reference angle q + d is itself rounded (half an ulp of 50 is 3.6e-15).
     assert np.max(np.abs(got[:, 0] - np.sin(q + d))) < 1e-14
     assert np.max(np.abs(got[:, 1] - np.cos(q + d))) < 1e-14

@@ -10,6 +10,7 @@ import pytest
 
 from underactuated2r import model
 from underactuated2r.model import ArmParameters
+from underactuated2r.model._parallel import _over_rows
 
 PARAMS = ArmParameters()
 
@@ -54,13 +55,13 @@ def test_small_batches_stay_on_the_calling_thread(monkeypatch: pytest.MonkeyPatc
 
     monkeypatch.setenv("UNDERACTUATED2R_NUM_THREADS", "4")
     per_arm = 32 * model.BLOCK_EVALUATION_NS  # one env step of one arm, 8 RK4 substeps
-    model._over_rows(kernel, 10, per_arm)  # a few microseconds: not worth a thread
+    _over_rows(kernel, 10, per_arm)  # a few microseconds: not worth a thread
     assert calls == [(0, 10)]
     calls.clear()
-    model._over_rows(kernel, 256, per_arm)  # the vector env at N = 256: measured faster on one thread
+    _over_rows(kernel, 256, per_arm)  # the vector env at N = 256: measured faster on one thread
     assert calls == [(0, 256)]
     calls.clear()
-    model._over_rows(kernel, 4000, per_arm)
+    _over_rows(kernel, 4000, per_arm)
     assert sorted(calls) == [(0, 1000), (1000, 2000), (2000, 3000), (3000, 4000)]
 
 
@@ -122,7 +123,7 @@ def test_kernel_errors_reach_the_caller_and_leave_no_stale_result(
 
     monkeypatch.setenv("UNDERACTUATED2R_NUM_THREADS", "2")
     with pytest.raises(ArithmeticError, match=f"row {failing_row}"):
-        model._over_rows(kernel, 1000, 32 * model.BLOCK_EVALUATION_NS)
+        _over_rows(kernel, 1000, 32 * model.BLOCK_EVALUATION_NS)
     x, tau = _batch(2048)  # the workers are still in step after the failure
     monkeypatch.setenv("UNDERACTUATED2R_NUM_THREADS", "1")
     serial = model.step(PARAMS, x, tau, 0.01, 8)

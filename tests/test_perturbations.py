@@ -1,4 +1,4 @@
-"""The perturbation wrappers (issue 8): off by default, seeded, visible in info, and doing what they say."""
+"""The perturbation wrappers: off by default, seeded, visible in info, and doing what they say."""
 
 from __future__ import annotations
 

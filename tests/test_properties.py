@@ -1,4 +1,4 @@
-"""Property-based tests of the physics and the error wrapping (issue 8), with hypothesis.
+"""Property-based tests of the physics and the error wrapping, with hypothesis.
 
 Two envelopes of valid parameter sets. The wide one (masses 0.05-5 kg, lengths 0.05-1 m,
 centres of mass anywhere in [0.1, 0.9] of the link, inertias from 2 % of their upper

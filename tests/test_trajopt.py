@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import subprocess
 import sys
 
 import numpy as np
@@ -184,3 +185,22 @@ def test_missing_casadi_names_the_extra(monkeypatch: pytest.MonkeyPatch) -> None
     monkeypatch.setitem(sys.modules, "casadi", None)
     with pytest.raises(ImportError, match=r"underactuated2r\[trajopt\]"):
         trajopt.import_casadi()
+
+
+def test_importing_the_package_does_not_need_casadi() -> None:
+    # casadi is an optional extra: with it blocked, the package and the MPC still import.
+    code = (
+        "import sys; sys.modules['casadi'] = None; "
+        "import underactuated2r.control.trajopt, underactuated2r.control.mpc; "
+        "from underactuated2r.control.trajopt import TrajoptConfig; TrajoptConfig()"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
+
+
+@pytest.mark.parametrize("name", ["POS_TOL", "VEL_TOL"])
+def test_tolerances_resolve_from_metrics_with_a_deprecation_warning(name: str) -> None:
+    from underactuated2r import metrics
+
+    with pytest.warns(DeprecationWarning, match=r"underactuated2r\.metrics"):
+        value = getattr(trajopt, name)
+    assert value == getattr(metrics, name)

@@ -1,6 +1,11 @@
 """Online identification of ``H``, the only plant constant the passive joint sees.
 
-From the passive row of Eq. (1), with ``phi = theta1 + theta2`` (notes §4)::
+The passive row of Eq. (1) divided by ``m22`` (Eq. 2b, frictionless) gives, with the
+passive link's absolute angle ``phi = theta1 + theta2``,
+``ddphi = -H (cos(theta2) ddtheta1 + sin(theta2) dtheta1^2)``. Since
+``d/dt [cos(theta2) dtheta1] = cos(theta2) ddtheta1 - sin(theta2) dtheta1 dtheta2``, the
+first term is a total derivative plus ``sin(theta2) dtheta1 dtheta2``, and integrating
+from 0 to t leaves::
 
     dphi(t) - dphi(0) = -H ( [cos(theta2) dtheta1]_0^t + int_0^t sin(theta2) dtheta1 (dtheta1 + dtheta2) dt )
 

@@ -1,4 +1,4 @@
-"""A receding-horizon (MPC) baseline on the transcription of :mod:`underactuated2r.control.trajopt`.
+"""A receding-horizon (MPC) baseline on the transcription of :mod:`underactuated2r.control.trajopt.transcription`.
 
 Every ``replan_every`` control steps the controller solves, from the measured state,
 
@@ -17,7 +17,7 @@ intervals.
 The linearisation at rest is not controllable, so a solve started from rest with a zero
 or random guess tends to stop at the local optimum that only moves joint 1. The first
 solve of an episode therefore starts from the coarse time-optimal rest-to-rest plan of
-:class:`~underactuated2r.control.trajopt.TimeOptimalPlanner`, stretched onto the MPC grid;
+:class:`~underactuated2r.control.trajopt.planner.TimeOptimalPlanner`, stretched onto the MPC grid;
 its cost is reported apart from the per-step solves (``diagnostics``).
 """
 
@@ -33,18 +33,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from underactuated2r._validate import choice, integer, nonnegative, positive
 from underactuated2r.control.base import Controller
-from underactuated2r.control.trajopt import (
-    CONVERGED_STATUSES,
-    SolverSettings,
-    TimeOptimalPlanner,
-    TrajoptConfig,
-    casadi_step,
-    coefficient_key,
-    import_casadi,
-    resample,
-    rest_goal,
-)
+from underactuated2r.control.trajopt.dynamics import casadi_step, coefficient_key, import_casadi
+from underactuated2r.control.trajopt.planner import TimeOptimalPlanner, TrajoptConfig
+from underactuated2r.control.trajopt.transcription import CONVERGED_STATUSES, SolverSettings, resample, rest_goal
 from underactuated2r.metrics import wrap_angle
 from underactuated2r.model import ArmParameters
 
@@ -81,9 +74,7 @@ class MPCWeights:
 
     def __post_init__(self) -> None:
         for name in ("position", "speed", "torque", "terminal", "huber"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
-                raise ValueError(f"MPCWeights.{name} must be a finite number >= 0, got {value!r}")
+            nonnegative(f"MPCWeights.{name}", getattr(self, name))
 
 
 @lru_cache(maxsize=16)
@@ -177,28 +168,17 @@ class MPCController(Controller):
         super().__init__(dt, torque_limit, speed_scale)
         if params is not None and not isinstance(params, ArmParameters):
             raise ValueError(f"params must be an ArmParameters, got {type(params).__name__}")
-        if not (isinstance(horizon, (int, float)) and math.isfinite(horizon) and horizon > 0):
-            raise ValueError(f"horizon must be a finite number > 0 s, got {horizon!r}")
-        for name, value in (("interval_steps", interval_steps), ("replan_every", replan_every), ("substeps", substeps)):
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+        horizon = positive("horizon", horizon)
+        interval_steps = integer("interval_steps", interval_steps, low=1)
+        replan_every = integer("replan_every", replan_every, low=1)
+        substeps = integer("substeps", substeps, low=1)
         if replan_every % interval_steps:
             raise ValueError(
                 f"replan_every must be a multiple of interval_steps = {interval_steps}, got {replan_every}"
             )
-        if terminal not in TERMINALS:
-            raise ValueError(f"terminal must be one of {TERMINALS}, got {terminal!r}")
-        self.terminal = terminal
-        for name, value in (
-            ("hold_position_tolerance", hold_position_tolerance),
-            ("hold_speed_tolerance", hold_speed_tolerance),
-        ):
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
-                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
-        self.hold_position_tolerance, self.hold_speed_tolerance = (
-            float(hold_position_tolerance),
-            float(hold_speed_tolerance),
-        )
+        self.terminal = choice("terminal", terminal, TERMINALS)
+        self.hold_position_tolerance = nonnegative("hold_position_tolerance", hold_position_tolerance)
+        self.hold_speed_tolerance = nonnegative("hold_speed_tolerance", hold_speed_tolerance)
         self.params = params or ArmParameters()
         self.interval_steps, self.replan_every, self.substeps = interval_steps, replan_every, substeps
         self.interval = interval_steps * self.dt

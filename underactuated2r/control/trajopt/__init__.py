@@ -1,0 +1,77 @@
+"""The physical limit: time-optimal rest-to-rest maneuvers by multiple shooting (CasADi + IPOPT).
+
+The package's modules, one job each:
+
+- :mod:`~underactuated2r.control.trajopt.dynamics`: Eq. (1) and the env's RK4 step in
+  CasADi, checked against :mod:`underactuated2r.model`;
+- :mod:`~underactuated2r.control.trajopt.transcription`: the rest-to-rest NLP (free-time
+  or minimum-effort at a fixed time) and one IPOPT solve of it;
+- :mod:`~underactuated2r.control.trajopt.planner`: :class:`TimeOptimalPlanner`, the
+  multi-start solve, its refinement and its rounding to whole env steps;
+- :mod:`~underactuated2r.control.trajopt.verification`: :func:`replay`, a plan executed
+  in the env.
+
+casadi is in the ``trajopt`` extra. Importing this package does not import it; the first
+NLP that is built does, through :func:`import_casadi`.
+"""
+
+from __future__ import annotations
+
+import warnings
+from typing import Any
+
+from underactuated2r.control.trajopt.dynamics import (
+    casadi_accelerations,
+    casadi_dynamics,
+    casadi_step,
+    coefficient_key,
+    import_casadi,
+)
+from underactuated2r.control.trajopt.planner import TimeOptimalPlanner, TimeOptimalResult, TrajoptConfig
+from underactuated2r.control.trajopt.transcription import (
+    CONVERGED_STATUSES,
+    OBJECTIVES,
+    SolverSettings,
+    TrajectorySolution,
+    resample,
+    rest_goal,
+    solve_rest_to_rest,
+)
+from underactuated2r.control.trajopt.verification import FEEDBACKS, ReplayResult, replay
+
+__all__ = [
+    "CONVERGED_STATUSES",
+    "FEEDBACKS",
+    "OBJECTIVES",
+    "ReplayResult",
+    "SolverSettings",
+    "TimeOptimalPlanner",
+    "TimeOptimalResult",
+    "TrajectorySolution",
+    "TrajoptConfig",
+    "casadi_accelerations",
+    "casadi_dynamics",
+    "casadi_step",
+    "coefficient_key",
+    "import_casadi",
+    "replay",
+    "resample",
+    "rest_goal",
+    "solve_rest_to_rest",
+]
+
+# The success tolerances belong to underactuated2r.metrics; these names still resolve here.
+_MOVED_TO_METRICS = ("POS_TOL", "VEL_TOL")
+
+
+def __getattr__(name: str) -> Any:
+    if name in _MOVED_TO_METRICS:
+        warnings.warn(
+            f"underactuated2r.control.trajopt.{name} is deprecated; import it from underactuated2r.metrics",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        from underactuated2r import metrics
+
+        return getattr(metrics, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
