@@ -71,7 +71,7 @@ def main() -> None:
     lines = [
         "# Env step throughput (single env, `gym.make`, `benchmark_step`)",
         "",
-        "Target (issue 2): Underactuated2R-v0 >= 2x Acrobot-v1 at the default `substeps` (8).",
+        "Target: Underactuated2R-v0 >= 2x Acrobot-v1 at the default `substeps` (8).",
         "",
         "| env | steps/s (median) | rounds | ratio Underactuated2R / env |",
         "|---|---:|---:|---:|",

@@ -1,4 +1,4 @@
-"""Benchmark of the reference expert (issue 3, acceptance (a)-(e)).
+"""Benchmark of the reference expert.
 
 Usage::
 
@@ -149,7 +149,7 @@ def main() -> None:
         )
 
     lines = [
-        "# SteeringExpert benchmark (issue 3)",
+        "# SteeringExpert benchmark",
         "",
         f"- wall time: {elapsed:.0f} s (machine and git commit at the end)",
         "- env defaults: dt = 0.01 s, 8 RK4 substeps, torque limit 5 N m, 10 s episodes; expert defaults "

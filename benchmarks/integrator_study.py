@@ -2,7 +2,7 @@
 
     python benchmarks/integrator_study.py [--n-states 50] [--seconds 10]
 
-A study for issue 6, not a code path: the env integrates with RK4 and ``substeps``
+A study, not a code path: the env integrates with RK4 and ``substeps``
 (default 8, chosen in the Foundation issue for an energy drift <= 1e-8 over 10 s). Here
 the same right-hand side (:func:`underactuated2r.model.accelerations`) is stepped at
 zero torque from random states (angles uniform, speeds uniform in [-4, 4] rad/s) over

@@ -21,6 +21,7 @@ import numpy as np
 
 import underactuated2r
 from underactuated2r.control.paper_scheme import PaperSchemeController
+from underactuated2r.envs.underactuated2r import Underactuated2REnv
 from underactuated2r.evaluation import EvaluationResult, evaluate_policy
 from underactuated2r.plotting import PANELS, plot_trajectory
 from underactuated2r.tasks import paper_cases, random_suite
@@ -31,9 +32,11 @@ EXPERT_PLACEHOLDER = "PLACEHOLDER: run `python benchmarks/paper_scheme.py --expe
 
 
 def provenance() -> list[str]:
+    defaults = Underactuated2REnv()  # every policy below runs on the default env
     return [
         *machine_markdown(machine_record()).splitlines(),
-        f"- underactuated2r {underactuated2r.__version__}; env defaults (dt 0.01 s, 4 RK4 substeps, torque limit 2 N m, 10 s)",
+        f"- underactuated2r {underactuated2r.__version__}; env defaults (dt {defaults.dt} s, {defaults.substeps} RK4 substeps, "
+        f"torque limit {defaults.torque_limit} N m, 10 s)",
     ]
 
 

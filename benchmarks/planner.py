@@ -6,7 +6,7 @@ The expert runs the random evaluation suite (``random_suite(n, seed=10000)``, ex
 once per thread setting and round, alternating, in the same process. Plans are
 bit-identical for any thread count, so every setting times exactly the same cycles; the
 table gives median, p95 and max plan time per cycle, the solver's per-cycle success rate,
-and the speed-up of the split batches (issue 6 targets: median <= 20 ms, p95 <= 200 ms).
+and the speed-up of the split batches (targets: median <= 20 ms, p95 <= 200 ms).
 """
 
 from __future__ import annotations
@@ -76,7 +76,7 @@ def main() -> None:
         "",
         f"Random suite of {args.n_random} tasks (seed {EVALUATION_SEED}), {args.rounds} rounds per setting, "
         "alternating in one process; per cycle, the median over rounds. "
-        "Targets (issues 3 and 6): median <= 20 ms, p95 <= 200 ms per cycle.",
+        "Targets: median <= 20 ms, p95 <= 200 ms per cycle.",
         "",
         "| threads | cycles | median (ms) | p95 (ms) | max (ms) | solver success per cycle | speed-up of the median |",
         "|---:|---:|---:|---:|---:|---:|---:|",

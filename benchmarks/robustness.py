@@ -1,4 +1,4 @@
-"""Robustness benchmark (issue 8): one perturbation at a time, in the manner of double_pendulum's.
+"""Robustness benchmark: one perturbation at a time, in the manner of double_pendulum's.
 
 Usage::
 
@@ -289,7 +289,7 @@ def markdown(
     names = list(dict.fromkeys(r["controller"] for r in rows))
     score = scores(rows)
     lines = [
-        "# Robustness benchmark (issue 8)",
+        "# Robustness benchmark",
         "",
         f"One perturbation at a time; {len(tasks)} tasks per grid point (the paper's 3 cases"
         + (f" + `random_suite({len(tasks) - 3}, seed={SUITE_SEED})`" if len(tasks) > 3 else "")

@@ -1,4 +1,4 @@
-"""Soak test (issue 8): 10^6 env steps with random actions and autoreset; memory flat, values finite.
+"""Soak test: 10^6 env steps with random actions and autoreset; memory flat, values finite.
 
 Usage::
 
@@ -148,7 +148,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     results = [vector_segment(args.steps, args.num_envs, args.seed), single_segment(args.single_steps, args.seed)]
     lines = [
-        "# Soak test (issue 8)",
+        "# Soak test",
         "",
         "Random actions (seeded), autoreset, every observation, reward and state checked finite; RSS from "
         f"`/proc/self/status`, growth measured from the end of the first tenth (warm-up). Pass: no non-finite "

@@ -81,7 +81,7 @@ def main() -> None:
     lines = [
         "# SB3 training throughput (env-steps/s of `model.learn`, same network [64, 64], 1 torch thread)",
         "",
-        "Target (issue 6): PPO on Underactuated2R-v0 >= 0.9x its rate on Pendulum-v1.",
+        "Target: PPO on Underactuated2R-v0 >= 0.9x its rate on Pendulum-v1.",
         "",
         "| run | env-steps/s (median) | rounds |",
         "|---|---:|---:|",

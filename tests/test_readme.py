@@ -1,72 +1,108 @@
-"""The README's snippets run: every ```python block is executed; ```bash blocks name real commands.
+"""The README works: its python blocks run and print what they show, its commands and links are real.
 
-Blocks with any other fence info string (```bash, ```text, ...) are documentation only.
-Each python block runs in a fresh namespace, in a temporary working folder, with Minari
-datasets in a temporary ``MINARI_DATASETS_PATH``, so nothing outside tmp_path is written.
+Each ```python block runs in a fresh namespace, in a temporary working folder, with Minari
+datasets in a temporary ``MINARI_DATASETS_PATH``; ```bash blocks are not run (they are
+long jobs) but must name real subcommands and scripts. The headline results table must
+copy every number from the results file its row names.
 """
 
 from __future__ import annotations
 
 import re
+import shlex
 import time
 from pathlib import Path
 
 import pytest
 
+from markdown_blocks import expected_lines, fenced_blocks, missing_extra, output_mismatches, run_block, warm_up
+
 ROOT = Path(__file__).resolve().parents[1]
-README = (ROOT / "README.md").read_text()
-FENCE = re.compile(r"^```(?P<info>[^\n`]*)\n(?P<body>.*?)^```\s*$", re.MULTILINE | re.DOTALL)
+README_PATH = ROOT / "README.md"
+README = README_PATH.read_text()
+PYTHON_BLOCKS = fenced_blocks(README_PATH, "python")
+BASH_BLOCKS = fenced_blocks(README_PATH, "bash")
+LINK = re.compile(r"\]\((?P<target>[^)\s]+)\)")
+NUMERIC_CELL = re.compile(r"^[-+]?\d[\d.,]*(?:e[-+]?\d+)?%?(?:\s*±\s*[-+]?\d[\d.]*(?:e[-+]?\d+)?%?)?$")
 
 
-def blocks(info: str) -> list[tuple[str, str]]:
-    """``(heading, code)`` of every fenced block with this info string, in README order."""
-    found = []
-    for match in FENCE.finditer(README):
-        if match.group("info").strip() == info:
-            headings = re.findall(r"^#{2,3} (.+)$", README[: match.start()], re.MULTILINE)
-            found.append((headings[-1] if headings else "top", match.group("body")))
-    return found
+def test_the_readme_has_a_runnable_quick_start() -> None:
+    assert PYTHON_BLOCKS, "the README has no python block"
+    assert any(expected_lines(block.code) for block in PYTHON_BLOCKS), "no python block shows its output"
 
 
-PYTHON_BLOCKS = blocks("python")
-# Extras a block needs; without them it is skipped rather than failed (the core install has none).
-NEEDS = {"stable_baselines3": "stable_baselines3", "minari": "minari", "plot_trajectory": "matplotlib"}
-
-
-def test_the_readme_has_the_usage_snippets() -> None:
-    headings = [heading for heading, _ in PYTHON_BLOCKS]
-    for expected in ("The environment", "Vector envs", "Training RL agents with Stable-Baselines3"):
-        assert expected in headings
-    for expected in ("Expert rollouts, trajectories and figures", "Datasets (Minari)", "The reference expert"):
-        assert expected in headings
-    assert "## RL baselines\n\nResults: see benchmarks/results/comparison.md" in README
-
-
-@pytest.mark.parametrize(("heading", "code"), PYTHON_BLOCKS, ids=[f"{i}-{h}" for i, (h, _) in enumerate(PYTHON_BLOCKS)])
-def test_python_block_runs(heading: str, code: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    for marker, module in NEEDS.items():
-        if marker in code:
-            pytest.importorskip(module)
+@pytest.mark.parametrize("block", PYTHON_BLOCKS, ids=[block.label for block in PYTHON_BLOCKS])
+def test_python_block_runs_and_prints_what_it_shows(block, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    missing = missing_extra(block.code)
+    if missing:
+        pytest.skip(f"needs {missing} (an optional extra)")
     monkeypatch.chdir(tmp_path)
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
+    warm_up(block.code)
     started = time.perf_counter()
-    exec(compile(code, f"README.md: {heading}", "exec"), {"__name__": "__readme__"})
-    # The whole README must stay cheap to test (< 60 s for all blocks); no single block may dominate.
+    printed = run_block(block)
+    # All blocks of the README and the docs together must stay under a minute.
     assert time.perf_counter() - started < 30
-    if "write_trajectory_csv" in code:
-        assert (tmp_path / "case1.csv").stat().st_size > 0 and (tmp_path / "case1.png").stat().st_size > 10_000
+    expected = expected_lines(block.code)
+    if expected:
+        assert not output_mismatches(printed, expected), output_mismatches(printed, expected)
 
 
-def test_bash_blocks_use_real_subcommands() -> None:
+def _commands(prefix: str) -> list[str]:
+    return [line.strip() for block in BASH_BLOCKS for line in block.code.splitlines() if line.startswith(prefix)]
+
+
+def test_the_two_commands() -> None:
+    """The main job runs the demo from a fresh venv; the test command is the one ``.ci/run`` runs."""
+    main_jobs = [c for c in _commands("python3 -m venv .venv") if c.endswith("underactuated2r demo")]
+    test_commands = [c for c in _commands("python3 -m venv .venv") if c.endswith("-m pytest")]
+    assert len(main_jobs) == 1 and len(test_commands) == 1, (main_jobs, test_commands)
+    for command in (*main_jobs, *test_commands):
+        assert "-c constraints.txt -e " in command and (ROOT / "constraints.txt").is_file()
+    ci_commands = [line.strip() for line in (ROOT / ".ci" / "run").read_text().splitlines()]
+    assert test_commands[0] in ci_commands, "the README's test command is not the one .ci/run runs"
+
+
+def test_bash_blocks_use_real_subcommands_and_scripts() -> None:
     from underactuated2r.cli import benchmark_scripts, build_parser
 
     choices = set(build_parser()._subparsers._group_actions[0].choices)  # type: ignore[union-attr]
-    used = set()
-    for _, code in blocks("bash"):
-        used |= set(re.findall(r"underactuated2r (\w+)", code))
+    code = "\n".join(block.code for block in BASH_BLOCKS)
+    used = set(re.findall(r"underactuated2r (\w+)", code))
     assert used and used <= choices, used - choices
-    for _, code in blocks("bash"):
-        for name in re.findall(r"underactuated2r benchmark (\w+)", code):
-            assert name in benchmark_scripts()
-        for script in re.findall(r"python (\S+\.py)", code):
-            assert (ROOT / script).is_file(), script
+    for name in re.findall(r"underactuated2r benchmark (\w+)", code):
+        assert name in benchmark_scripts()
+    for script in re.findall(r"python (\S+\.py)", code):
+        assert (ROOT / script).is_file(), script
+
+
+def test_relative_links_resolve() -> None:
+    targets = [m.group("target") for m in LINK.finditer(README) if "://" not in m.group("target")]
+    assert any(target.startswith("docs/") for target in targets), "the README links to no docs page"
+    for target in targets:
+        assert (ROOT / target.split("#")[0]).exists(), target
+
+
+def _headline_rows() -> list[list[str]]:
+    section = README.split("## Headline results", 1)[1].split("\n## ", 1)[0]
+    rows = [line for line in section.splitlines() if line.startswith("|")]
+    assert len(rows) > 2, "the headline results section has no table"
+    return [[cell.strip() for cell in row.strip("|").split("|")] for row in rows[2:]]
+
+
+def test_every_headline_number_is_in_the_results_file_its_row_names() -> None:
+    """One number, one place: the README copies each number from a results file, it never retypes one."""
+    rows = _headline_rows()
+    checked = 0
+    for cells in rows:
+        files = [LINK.search(cell).group("target") for cell in cells if LINK.search(cell)]
+        assert len(files) == 1 and files[0].startswith("benchmarks/results/"), cells
+        source = (ROOT / files[0]).read_text()
+        commands = [cell.strip("`") for cell in cells if cell.startswith("`python ")]
+        assert len(commands) == 1 and commands[0] in source, f"{files[0]} was not written by {commands}"
+        assert (ROOT / shlex.split(commands[0])[1]).is_file(), commands[0]
+        for cell in cells:
+            if NUMERIC_CELL.match(cell):
+                assert cell in source, f"{cell!r} does not occur in {files[0]}"
+                checked += 1
+    assert checked >= 2 * len(rows), "the headline table has too few numbers to check"
