@@ -271,6 +271,7 @@ def main(argv: list[str] | None = None) -> int:
                 f"{a}/seed{s}": yaml.safe_load((f / "config.yml").read_text()) for a, s, f in discover_agents()
             },
         },
+        folder=RESULTS,
     )
     print((RESULTS / f"{args.name}.md").read_text())
     return 0

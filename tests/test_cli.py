@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -10,8 +11,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from underactuated2r import MAX_EPISODE_STEPS
 from underactuated2r.cli import main
 from underactuated2r.data.trajectory import TRAJECTORY_COLUMNS, read_trajectory_csv
+from underactuated2r.metrics import POS_TOL, VEL_TOL, episode_metrics, joint_errors
+from underactuated2r.tasks import paper_cases
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -31,44 +35,101 @@ def assert_png_not_blank(path: Path, min_side: int = 300) -> None:
     assert float(pixels[..., :3].std()) > 0.05  # a blank figure has (almost) no spread
 
 
-def test_demo_prints_the_paper_cases_table(capsys: pytest.CaptureFixture[str]) -> None:
-    code, out, _ = run(capsys, "demo")
+def demo_rows(out: str) -> list[dict[str, str]]:
+    """The demo's table as dicts keyed by its header; cells are separated by two or more spaces."""
+    lines = [line for line in out.splitlines() if line.strip()]
+    header_at = next(i for i, line in enumerate(lines) if line.startswith("task"))
+    header = re.split(r"\s{2,}", lines[header_at].strip())
+    body = [re.split(r"\s{2,}", line.strip()) for line in lines[header_at + 2 :]]
+    return [dict(zip(header, cells, strict=True)) for cells in body]
+
+
+def test_demo_solves_the_paper_cases_inside_the_episode(capsys: pytest.CaptureFixture[str]) -> None:
+    code, out, err = run(capsys, "demo", "--no-progress")
     assert code == 0
-    lines = out.splitlines()
-    assert lines[0].startswith("Reference expert")
-    rows = [line.split() for line in lines if line.strip().startswith("case")]  # cells are right-aligned
-    assert [r[0] for r in rows] == ["case1_opposite_signs", "case2_both_negative", "case3_both_positive"]
-    assert all(r[3] == "True" for r in rows)
+    # Without a bar, stderr carries at most the one-line notice of a first library build.
+    assert all(line.startswith("underactuated2r: building") for line in err.splitlines()), err
+    rows = demo_rows(out)
+    cases = paper_cases()
+    assert [r["task"] for r in rows] == [c.name for c in cases]
+    episode_seconds = MAX_EPISODE_STEPS * 0.01
+    for row, case in zip(rows, cases, strict=True):
+        e1, e2 = (float(v) for v in row["initial error (rad)"].strip("()").split(","))
+        np.testing.assert_allclose([e1, e2], case.initial_error, atol=0.005)
+        assert row["success"] == "True"
+        assert 0.0 < float(row["convergence time (s)"]) <= episode_seconds
+        assert float(row["final error (rad)"]) < 1e-5
+        assert float(row["final speed (rad/s)"]) < VEL_TOL
+        assert 0.0 < float(row["peak |tau| (N m)"]) <= 5.0
 
 
-def test_rollout_prints_metrics_and_writes_the_documented_csv(
+def test_demo_shows_a_bar_over_the_three_cases_unless_told_not_to(capsys: pytest.CaptureFixture[str]) -> None:
+    code, out, err = run(capsys, "demo")
+    assert code == 0 and len(demo_rows(out)) == 3
+    assert "3/3" in err  # the finished bar over the paper's three cases
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["demo"],
+        ["rollout"],
+        ["video", "--out", "run.gif"],
+        ["dataset", "create"],
+        ["dataset", "verify", "underactuated2r/x-v0"],
+    ],
+    ids=" ".join,
+)
+def test_every_long_command_takes_no_progress(argv: list[str]) -> None:
+    from underactuated2r.cli import build_parser
+
+    parser = build_parser()
+    assert parser.parse_args(argv).progress is True
+    assert parser.parse_args([*argv, "--no-progress"]).progress is False
+
+
+def test_rollout_csv_reaches_the_target_by_the_shared_metrics(
     capsys: pytest.CaptureFixture[str], tmp_path: Path
 ) -> None:
     csv_path = tmp_path / "case1.csv"
-    code, out, _ = run(
-        capsys, "rollout", "--policy", "expert", "--task", "case1", "--max-steps", "150", "--csv", str(csv_path)
-    )
+    code, out, _ = run(capsys, "rollout", "--task", "case1", "--csv", str(csv_path), "--no-progress")
     assert code == 0
-    assert "success" in out and "final error (rad)" in out
     lines = csv_path.read_text().splitlines()
     assert lines[0] == ",".join(TRAJECTORY_COLUMNS)
-    assert len(lines) == 1 + 151  # the reset sample and one per step
+    assert len(lines) == 1 + MAX_EPISODE_STEPS + 1  # the reset sample and one per step
     trajectory = read_trajectory_csv(csv_path)
-    np.testing.assert_array_equal(trajectory.states[0], [0.0, 1.1, 0.0, 0.0])
-    np.testing.assert_array_equal(trajectory.target, [0.5, 0.8])
-    assert np.all(np.isfinite(trajectory.torques)) and np.any(trajectory.torques != 0)
+    case = paper_cases()[0]
+    np.testing.assert_array_equal(trajectory.states[0], case.initial_state)
+    np.testing.assert_array_equal(trajectory.target, case.target)
+    # The CSV's own columns, scored by the shared metrics, must show the arm at rest on the target.
+    dt = float(trajectory.times[1] - trajectory.times[0])
+    metrics = episode_metrics(
+        trajectory.times, trajectory.states, trajectory.target, trajectory.torques, dt, POS_TOL, VEL_TOL
+    )
+    assert metrics.success
+    final = trajectory.states[-1]
+    assert np.all(np.abs(joint_errors(final, trajectory.target)) <= POS_TOL)
+    assert np.all(np.abs(final[2:]) <= VEL_TOL)
+    assert np.max(np.abs(trajectory.torques)) <= 5.0
+    # What the command printed is what its own CSV says.
+    printed = dict(re.split(r"\s{2,}", line.strip()) for line in out.splitlines() if line.startswith("  "))
+    assert float(printed["final error (rad)"]) == pytest.approx(metrics.final_error, rel=1e-3, abs=1e-15)
+    assert float(printed["convergence time (s)"]) == pytest.approx(metrics.convergence_time, abs=0.005)
 
 
-def test_rollout_json_matches_the_harness(capsys: pytest.CaptureFixture[str]) -> None:
-    from underactuated2r import SteeringExpert
-    from underactuated2r.evaluation import evaluate_policy, paper_cases
-
-    code, out, _ = run(capsys, "rollout", "--task", "case3", "--max-steps", "120", "--json", "--no-progress")
+def test_rollout_json_agrees_with_its_csv(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    csv_path = tmp_path / "case3.csv"
+    argv = ["rollout", "--task", "case3", "--max-steps", "120", "--json", "--no-progress", "--csv", str(csv_path)]
+    code, out, _ = run(capsys, *argv)
     assert code == 0
     result = json.loads(out)
-    reference = evaluate_policy(SteeringExpert.from_env, paper_cases()[2:], max_steps=120).records[0].metrics
-    assert result["task"] == "case3_both_positive"
-    assert result["final_error"] == reference.final_error and result["effort"] == reference.effort
+    case = paper_cases()[2]
+    assert result["task"] == case.name and result["csv"] == str(csv_path)
+    assert result["initial_state"] == list(case.initial_state) and result["target"] == list(case.target)
+    trajectory = read_trajectory_csv(csv_path)
+    assert trajectory.states.shape == (121, 4)
+    assert result["final_error"] == pytest.approx(float(np.max(np.abs(trajectory.errors[-1]))), rel=1e-12)
+    assert result["peak_torque"] == pytest.approx(float(np.max(np.abs(trajectory.torques))), rel=1e-12)
 
 
 def test_rollout_random_task_is_the_env_reset_with_that_seed(capsys: pytest.CaptureFixture[str]) -> None:

@@ -13,8 +13,8 @@ import pytest
 
 minari = pytest.importorskip("minari")
 
-from underactuated2r.data import datasets  # noqa: E402
-from underactuated2r.data.datasets import create_dataset, replay_episode  # noqa: E402
+from underactuated2r.data import datasets
+from underactuated2r.data.datasets import create_dataset, replay_episode
 
 STEPS = 200
 
@@ -191,3 +191,13 @@ def test_bad_input_raises_value_error_naming_the_field(kwargs: dict[str, Any], f
         create_dataset(**{"policy": "expert", "episodes": 1, "max_episode_steps": 10, **kwargs})
     # Nothing half-written is left behind.
     assert not any(datasets_path.rglob("*.hdf5"))
+
+
+def test_resolve_policy_moved_but_its_old_path_still_works() -> None:
+    from underactuated2r.evaluation import policies
+
+    with pytest.warns(DeprecationWarning, match="underactuated2r.evaluation.policies"):
+        from underactuated2r.data.datasets import resolve_policy
+    assert resolve_policy is policies.resolve_policy
+    with pytest.warns(DeprecationWarning):
+        assert datasets.PolicySource is policies.PolicySource

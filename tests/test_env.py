@@ -9,11 +9,13 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
+from scipy.integrate import solve_ivp
 
 import underactuated2r
-from underactuated2r import model
 from underactuated2r.model import ArmParameters
 from underactuated2r.tasks import distance_to_singular
+
+from reference_dynamics import paper_derivative, rk4_step
 
 
 def make(**kwargs: object) -> gym.Env:
@@ -42,7 +44,9 @@ def test_gymnasium_env_checker_passes() -> None:
 
 
 def test_sb3_env_checker_passes() -> None:
-    sb3_checker = pytest.importorskip("stable_baselines3.common.env_checker")
+    sb3_checker = pytest.importorskip(
+        "stable_baselines3.common.env_checker", reason="the SB3 env checker needs the rl extra (stable-baselines3)"
+    )
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         sb3_checker.check_env(make(), warn=True)
@@ -63,16 +67,35 @@ def test_spaces_and_observation_layout() -> None:
     assert info["time"] == 0.0 and info["is_success"] is False
 
 
-def test_step_follows_model_and_reports_torque() -> None:
+def test_step_follows_independent_rk4_and_reports_torque() -> None:
+    # The reference is Eq. (1) written out in numpy with textbook RK4 (tests/reference_dynamics.py)
+    # and scipy's DOP853 on the same right-hand side: neither shares code with the model's kernels.
     env = make(torque_limit=3.0)
     _, info = env.reset(seed=1)
-    x = info["state"]
-    _, reward, _, _, info = env.step(np.array([0.5], dtype=np.float32))
-    np.testing.assert_array_equal(info["state"], model.step(ArmParameters(), x, 1.5, dt=0.01, substeps=8))
-    assert info["torque"] == 1.5 and info["action_clipped"] is False
-    assert info["time"] == pytest.approx(0.01)
-    e, dq = info["error"], info["state"][2:]
-    assert reward == pytest.approx(-(e @ e + 0.01 * dq @ dq + 0.001 * 0.25))
+    params, dt, substeps = env.unwrapped.params, env.unwrapped.dt, env.unwrapped.substeps
+    assert (dt, substeps) == (0.01, 8)
+    x = info["state"].copy()
+    actions = [0.5, -1.0, 0.25, 1.0, -0.6, 0.0, 0.9, -0.3, 1.7]
+    for k, action in enumerate(actions):
+        _, reward, _, _, info = env.step(np.array([action], dtype=np.float32))
+        a = min(1.0, float(np.float32(action)))
+        torque = a * 3.0
+        assert info["torque"] == torque and info["action_clipped"] is (action > 1.0)
+        np.testing.assert_allclose(info["state"], rk4_step(params, x, torque, 0.0, dt, substeps), rtol=0, atol=1e-12)
+        exact = solve_ivp(
+            lambda _t, y, tau=torque: paper_derivative(params, y, tau),
+            (0.0, dt),
+            x,
+            method="DOP853",
+            rtol=1e-12,
+            atol=1e-12,
+        ).y[:, -1]
+        np.testing.assert_allclose(info["state"], exact, rtol=0, atol=1e-9)
+        assert info["time"] == pytest.approx((k + 1) * dt)
+        e, dq = info["error"], info["state"][2:]
+        assert reward == pytest.approx(-(e @ e + 0.01 * dq @ dq + 0.001 * a**2))
+        x = info["state"].copy()
+    assert np.max(np.abs(x[2:])) > 0.1  # the arm really moved
 
 
 def test_seeded_rollouts_are_identical() -> None:
@@ -226,11 +249,8 @@ def test_human_render_with_dummy_display(monkeypatch: pytest.MonkeyPatch) -> Non
 
 
 def test_goal_env_follows_the_gymnasium_robotics_convention() -> None:
-    from stable_baselines3.common.env_checker import check_env as sb3_check_env
-
     env = gym.make("Underactuated2RGoal-v0")
     check_env(env.unwrapped)
-    sb3_check_env(env.unwrapped)
     obs, _ = env.reset(seed=0, options={"initial_state": [0.0, 1.1], "target": [0.5, 0.8]})
     assert set(obs) == {"observation", "achieved_goal", "desired_goal"}
     obs, reward, *_, info = env.step(np.array([0.3]))
@@ -241,3 +261,29 @@ def test_goal_env_follows_the_gymnasium_robotics_convention() -> None:
     at_goal = env.unwrapped.compute_reward(obs["desired_goal"], obs["desired_goal"], {})
     assert at_goal == pytest.approx(0.0, abs=1e-9)
     assert not hasattr(gym.make("Underactuated2R-v0").unwrapped, "compute_reward")
+
+
+def test_goal_env_passes_the_sb3_env_checker() -> None:
+    sb3_checker = pytest.importorskip(
+        "stable_baselines3.common.env_checker", reason="the SB3 env checker needs the rl extra (stable-baselines3)"
+    )
+    sb3_checker.check_env(gym.make("Underactuated2RGoal-v0").unwrapped)
+
+
+def test_goal_env_steps_the_same_arm_as_the_plain_env() -> None:
+    task = {"initial_state": [0.2, 1.1, 0.3, -0.4], "target": [0.5, 0.8]}
+    plain, goal = make(), gym.make("Underactuated2RGoal-v0")
+    box, _ = plain.reset(seed=0, options=task)
+    obs, _ = goal.reset(seed=0, options=task)
+    assert goal.observation_space.contains(obs) and plain.observation_space.contains(box)
+    rng = np.random.default_rng(3)
+    for _ in range(25):
+        action = rng.uniform(-1.0, 1.0, 1).astype(np.float32)
+        box, plain_reward, *_, plain_info = plain.step(action)
+        obs, goal_reward, *_, goal_info = goal.step(action)
+        np.testing.assert_array_equal(goal_info["state"], plain_info["state"])
+        np.testing.assert_array_equal(obs["observation"], box[:6])
+        np.testing.assert_array_equal(obs["desired_goal"][:4], box[6:10])
+        # The goal reward drops the torque term: the plain reward minus it.
+        torque_term = 0.001 * float(np.clip(action[0], -1, 1)) ** 2
+        assert goal_reward == pytest.approx(plain_reward + torque_term, rel=1e-5, abs=1e-9)

@@ -70,3 +70,24 @@ def test_bad_observation_shape() -> None:
     expert = SteeringExpert(library=None)
     with pytest.raises(ValueError, match="observation"):
         expert.predict(np.zeros(5))
+
+
+def test_every_policy_of_the_package_satisfies_the_policy_protocol() -> None:
+    from underactuated2r.control import PaperSchemeController
+    from underactuated2r.control.base import Policy
+    from underactuated2r.evaluation.agents import SB3Agent
+
+    class PredictOnly:
+        def predict(self, observation, state=None, episode_start=None, deterministic=True):
+            return np.zeros(1, dtype=np.float32), state
+
+    class ResetOnly:
+        def reset(self) -> None:
+            return None
+
+    assert isinstance(SteeringExpert(library=None), Policy)
+    assert isinstance(PaperSchemeController(ArmParameters(), 0.01, 5.0), Policy)
+    assert isinstance(SB3Agent(model=None), Policy)
+    assert not isinstance(PredictOnly(), Policy)
+    assert not isinstance(ResetOnly(), Policy)
+

@@ -1,4 +1,4 @@
-"""The reference expert under faults (issue 8): it never raises mid-episode, and its diagnostics say what happened."""
+"""The reference expert under faults: it never raises mid-episode, and its diagnostics say what happened."""
 
 from __future__ import annotations
 

@@ -7,24 +7,40 @@ import numpy as np
 import pytest
 
 import underactuated2r
+from underactuated2r.control import paper_scheme
 from underactuated2r.control.paper_scheme import (
     DERIVED,
     PRINTED,
+    PaperCyclePlan,
     PaperSchemeController,
-    input_polynomial,
     no_real_solution_certificate,
     p_coefficients,
     plan_cycle,
 )
+from underactuated2r.control.planner import paper_family_coefficients
 from underactuated2r.evaluation import evaluate_policy
 from underactuated2r.tasks import paper_cases
 
 
-def test_input_polynomial_meets_boundary_conditions() -> None:
-    c = input_polynomial(1.3, -2.0, 0.7)
-    poly = np.polynomial.Polynomial(c)
+def test_a_solved_plan_commands_the_paper_family_with_its_coefficients() -> None:
+    period = 2.0
+    plan = plan_cycle(PRINTED, 0.5, -0.3, 0.8, 1.5, period=period)
+    assert plan.status == "solved" and isinstance(plan, PaperCyclePlan)
+    poly = np.polynomial.Polynomial(plan.polynomial)
+    # Eq. (33): u(0) = u(1) = 0 (28), zero mean, and a1, a2, a3 are the s, s^2, s^3 coefficients.
     assert poly(0.0) == 0.0 and poly(1.0) == pytest.approx(0.0, abs=1e-12)
     assert poly.integ()(1.0) == pytest.approx(0.0, abs=1e-12)
+    np.testing.assert_allclose(plan.polynomial[1:4], plan.a, rtol=1e-15)
+    # For T = 2 the T = 1 coefficients are divided by T^2.
+    unit = plan_cycle(PRINTED, 0.5, -0.3, 0.8, 1.5, period=1.0)
+    np.testing.assert_allclose(np.asarray(plan.a) * period**2, unit.a, rtol=1e-12)
+
+
+def test_the_old_names_still_import_with_a_deprecation_warning() -> None:
+    with pytest.warns(DeprecationWarning, match="paper_family_coefficients"):
+        assert paper_scheme.input_polynomial is paper_family_coefficients
+    with pytest.warns(DeprecationWarning, match="PaperCyclePlan"):
+        assert paper_scheme.CyclePlan is PaperCyclePlan
 
 
 def test_printed_plan_solves_43_44() -> None:

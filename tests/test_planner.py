@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
+from underactuated2r import model as model_module
 from underactuated2r.control.identification import HEstimator, InertiaEstimator, integral_regressors
 from underactuated2r.control.planner import (
     CyclePlanner,
@@ -117,3 +120,83 @@ def test_H_estimator_rejects_nonsense() -> None:
     states, _ = _one_cycle(PARAMS.scaled(l1=4.0, lc2=1.0))  # H four times nominal: outside the clamp
     est.update(states, 0.01)
     assert est.estimate == PARAMS.H and "nominal" in est.last_fault
+
+
+def test_library_cache_key_covers_version_and_source(monkeypatch: pytest.MonkeyPatch, tmp_path) -> None:
+    import underactuated2r
+    from underactuated2r.control import planner as planner_module
+
+    files = planner_module.library_source_files()
+    model_file = Path(model_module.__file__).resolve()
+    assert Path(planner_module.__file__).resolve() in [f.resolve() for f in files]
+    assert model_file in [f.resolve() for f in files]
+    key = planner_module.library_cache_key(1.5, 8, 60)
+    assert key == planner_module.library_cache_key(1.5, 8, 60)
+    assert key != planner_module.library_cache_key(1.5 * 1.01, 8, 60)
+    monkeypatch.setattr(underactuated2r, "__version__", underactuated2r.__version__ + ".post1")
+    assert planner_module.library_cache_key(1.5, 8, 60) != key
+    monkeypatch.undo()
+    assert planner_module.library_cache_key(1.5, 8, 60) == key
+    # Stand-in copies of the hashed sources: editing one byte of one of them changes the key.
+    copies = []
+    for i, f in enumerate(files):
+        copy = tmp_path / f"{i}_{f.name}"
+        copy.write_bytes(f.read_bytes())
+        copies.append(copy)
+    monkeypatch.setattr(planner_module, "library_source_files", lambda: copies)
+    before = planner_module.library_cache_key(1.5, 8, 60)
+    copies[-1].write_bytes(copies[-1].read_bytes() + b"\n# changed\n")
+    assert planner_module.library_cache_key(1.5, 8, 60) != before
+    monkeypatch.setattr(planner_module, "LIBRARY_SCHEMA", planner_module.LIBRARY_SCHEMA + 1)
+    assert planner_module.library_cache_key(1.5, 8, 60) != before
+
+
+@pytest.mark.parametrize(
+    ("variables", "expected"),
+    [
+        ({"UNDERACTUATED2R_CACHE": "{tmp}/explicit", "XDG_CACHE_HOME": "{tmp}/xdg"}, "{tmp}/explicit"),
+        ({"XDG_CACHE_HOME": "{tmp}/xdg"}, "{tmp}/xdg/underactuated2r"),
+        ({"XDG_CACHE_HOME": "relative/xdg"}, "{home}/.cache/underactuated2r"),
+        ({}, "{home}/.cache/underactuated2r"),
+    ],
+)
+def test_library_cache_root_follows_the_environment(
+    variables: dict[str, str], expected: str, monkeypatch: pytest.MonkeyPatch, tmp_path
+) -> None:
+    from underactuated2r.control.planner import library_cache_path, library_cache_root
+
+    home = tmp_path / "home"
+    monkeypatch.setenv("HOME", str(home))
+    for name in ("UNDERACTUATED2R_CACHE", "XDG_CACHE_HOME"):
+        monkeypatch.delenv(name, raising=False)
+    for name, value in variables.items():
+        monkeypatch.setenv(name, value.format(tmp=tmp_path))
+    want = Path(expected.format(tmp=tmp_path, home=home))
+    assert library_cache_root() == want
+    assert library_cache_path("abc").parent == want and "abc" in library_cache_path("abc").name
+
+
+def test_a_library_build_says_so_once_and_the_next_call_loads_it(
+    monkeypatch: pytest.MonkeyPatch, tmp_path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from underactuated2r.control import planner as planner_module
+
+    monkeypatch.setenv("UNDERACTUATED2R_CACHE", str(tmp_path / "cache"))
+    builds = []
+
+    def tiny_build(params: ArmParameters, **kwargs: object) -> planner_module.SolutionLibrary:
+        builds.append(params.H)
+        rng = np.random.default_rng(0)
+        grid = np.linspace(0.0, np.pi, 3), np.linspace(-1.0, 1.0, 3)
+        return planner_module.SolutionLibrary(params.H, *grid, rng.normal(size=(3, 3, 3, 8)))
+
+    monkeypatch.setattr(planner_module, "build_library", tiny_build)
+    build_once = planner_module.default_library.__wrapped__  # past the in-memory cache: the disk cache only
+    first = build_once(1.25, 8, 60)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "building" in err[0]
+    path = planner_module.library_cache_path(planner_module.library_cache_key(1.25, 8, 60))
+    assert str(path) in err[0] and path.is_file()
+    second = build_once(1.25, 8, 60)
+    assert capsys.readouterr().err == "" and builds == [pytest.approx(1.25)]
+    np.testing.assert_array_equal(second.coefficients, first.coefficients)

@@ -1,4 +1,4 @@
-"""The same seed gives the same benchmark numbers across two runs (issue 8), on a small suite."""
+"""The same seed gives the same benchmark numbers across two runs, on a small suite."""
 
 from __future__ import annotations
 

@@ -31,6 +31,9 @@ from typing import Any
 
 import gymnasium as gym
 
+from underactuated2r import _progress
+from underactuated2r._validate import finite, integer
+
 
 class _ArgumentParser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # type: ignore[override]
@@ -103,31 +106,36 @@ def _vector2(text: str) -> tuple[float, float]:
     return values  # type: ignore[return-value]
 
 
-def _bounded(cast: type, lower: float, description: str) -> Callable[[str], Any]:
-    """An argparse ``type``: ``cast(text)``, finite and ``>= lower``, else a one-line error."""
+def _integer_at_least(low: int) -> Callable[[str], int]:
+    """An argparse ``type``: an integer ``>= low``, checked by :func:`underactuated2r._validate.integer`."""
 
-    def parse(text: str) -> Any:
+    def parse(text: str) -> int:
         try:
-            value = cast(text)
+            return integer("value", int(text), low=low)
         except ValueError:
-            value = None
-        if value is None or not math.isfinite(value) or value < lower:
-            raise argparse.ArgumentTypeError(f"expected {description}, got {text!r}")
-        return value
+            # argparse names the option; the message says what it allows.
+            raise argparse.ArgumentTypeError(f"value must be an integer >= {low}, got {text!r}") from None
 
     return parse
 
 
-_positive_int = _bounded(int, 1, "an integer >= 1")
-_nonnegative_int = _bounded(int, 0, "an integer >= 0")
-_nonnegative_float = _bounded(float, 0.0, "a finite number >= 0")
+def _number_above(low: float, *, low_open: bool) -> Callable[[str], float]:
+    """An argparse ``type``: a finite number ``> low`` (``low_open``) or ``>= low``, via ``_validate.finite``."""
+
+    def parse(text: str) -> float:
+        try:
+            return finite("value", float(text), low=low, low_open=low_open)
+        except ValueError:
+            bound = f"{'>' if low_open else '>='} {low:g}"
+            raise argparse.ArgumentTypeError(f"value must be a finite number {bound}, got {text!r}") from None
+
+    return parse
 
 
-def _positive_float(text: str) -> float:
-    value = _nonnegative_float(text)
-    if value == 0:
-        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
-    return value
+_positive_int = _integer_at_least(1)
+_nonnegative_int = _integer_at_least(0)
+_nonnegative_float = _number_above(0.0, low_open=False)
+_positive_float = _number_above(0.0, low_open=True)
 
 
 def _output_path(*suffixes: str) -> Any:
@@ -178,7 +186,7 @@ def _resolve_task(args: argparse.Namespace, env: Any) -> Any:
 
 
 def _make_env_and_policy(args: argparse.Namespace, render_mode: str | None = None) -> tuple[Any, Any, Any]:
-    from underactuated2r.data.datasets import resolve_policy
+    from underactuated2r.evaluation.policies import resolve_policy
 
     source = resolve_policy(args.policy, args.coefficients)
     kwargs = {**source.env_kwargs, **(args.env_kwargs or {})}
@@ -212,16 +220,6 @@ class _StepHook(gym.Wrapper):
         return out
 
 
-def _progress_bar(enabled: bool, total: int | None, desc: str, unit: str) -> Any:
-    if not enabled:
-        return None
-    try:
-        from tqdm.auto import tqdm
-    except ImportError:  # progress bars are optional
-        return None
-    return tqdm(total=total, desc=desc, unit=unit)
-
-
 def _episode_steps(env: Any, max_steps: int | None) -> int | None:
     limit = getattr(getattr(env, "spec", None), "max_episode_steps", None)
     if max_steps is None:
@@ -237,10 +235,13 @@ def run_rollout(args: argparse.Namespace) -> int:
     source, env, policy = _make_env_and_policy(args)
     try:
         task = _resolve_task(args, env)
-        bar = _progress_bar(args.progress, _episode_steps(env, args.max_steps), f"{source.name} on {task.name}", "step")
+        bar = _progress.progress_bar(
+            enabled=args.progress, total=_episode_steps(env, args.max_steps), desc=f"{source.name} on {task.name}",
+            unit="step",
+        )  # fmt: skip
 
         def tick(_: Any, reset: bool) -> None:
-            if bar is not None and not reset:
+            if not reset:
                 bar.update(1)
 
         try:
@@ -248,8 +249,7 @@ def run_rollout(args: argparse.Namespace) -> int:
                 policy, _StepHook(env, tick), task, seed=args.seed, max_steps=args.max_steps
             )
         finally:
-            if bar is not None:
-                bar.close()
+            bar.close()
         base = env.unwrapped
         metrics = episode_metrics(times, states, task.target, torques, base.dt, base.pos_tol, base.vel_tol)
     finally:
@@ -337,15 +337,16 @@ def run_video(args: argparse.Namespace) -> int:
     frames = 0
     try:
         task = _resolve_task(args, env)
-        bar = _progress_bar(args.progress, _episode_steps(env, args.max_steps), f"video {args.out.name}", "step")
+        bar = _progress.progress_bar(
+            enabled=args.progress, total=_episode_steps(env, args.max_steps), desc=f"video {args.out.name}", unit="step"
+        )
         steps = 0
 
         def capture(inner: Any, reset: bool) -> None:
             nonlocal steps, frames
             if not reset:
                 steps += 1
-                if bar is not None:
-                    bar.update(1)
+                bar.update(1)
             if reset or steps % skip == 0:
                 writer.append_data(inner.render())
                 frames += 1
@@ -353,8 +354,7 @@ def run_video(args: argparse.Namespace) -> int:
         try:
             rollout(policy, _StepHook(env, capture), task, seed=args.seed, max_steps=args.max_steps)
         finally:
-            if bar is not None:
-                bar.close()
+            bar.close()
     finally:
         writer.close()
         env.close()
@@ -406,16 +406,15 @@ def run_dataset_verify(args: argparse.Namespace) -> int:
     except (FileNotFoundError, ValueError) as exc:
         raise ValueError(f"--id {args.id!r}: {exc}") from exc
     bad = 0
-    bar = _progress_bar(args.progress, dataset.total_episodes, f"replaying {args.id}", "episode")
-    for i in range(dataset.total_episodes):
+    episodes = _progress.progress(
+        range(dataset.total_episodes), enabled=args.progress, total=dataset.total_episodes,
+        desc=f"replaying {args.id}", unit="episode",
+    )  # fmt: skip
+    for i in episodes:
         diff = replay_episode(dataset, i)
         ok = diff["observation_max_abs_diff"] == 0 and diff["reward_max_abs_diff"] == 0
         ok = ok and diff["terminations_equal"] == 1 and diff["truncations_equal"] == 1
         bad += not ok
-        if bar is not None:
-            bar.update(1)
-    if bar is not None:
-        bar.close()
     print(f"dataset {args.id}: {dataset.total_episodes - bad}/{dataset.total_episodes} episodes replay exactly")
     return 0 if bad == 0 else 1
 
@@ -477,7 +476,11 @@ def _add_policy_arguments(parser: argparse.ArgumentParser, tasks: bool = True) -
         parser.add_argument("--initial-state", type=_vector2, default=None, help="override: 'theta1,theta2' (rad)")
         parser.add_argument("--target", type=_vector2, default=None, help="override: 'theta1d,theta2d' (rad)")
         parser.add_argument("--max-steps", type=_positive_int, default=None, help="stop after this many steps")
-    parser.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bar")
+    _add_progress_argument(parser)
+
+
+def _add_progress_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bar on stderr")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -485,7 +488,9 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_ArgumentParser)
     demo = sub.add_parser("demo", help="the expert on the paper's three cases (the main job)")
     demo.add_argument("--env-kwargs", type=_env_kwargs, default=None, help="JSON object of gym.make kwargs")
-    demo.add_argument("--progress", action="store_true", help="show a progress bar")
+    _add_progress_argument(demo)
+    # The bar is on by default; the flag stays accepted so that existing scripts keep working.
+    demo.add_argument("--progress", dest="progress", action="store_true", default=True, help=argparse.SUPPRESS)
     demo.set_defaults(func=run_demo)
 
     roll = sub.add_parser("rollout", help="one episode of a policy on one task: metrics and an optional CSV")
@@ -528,7 +533,7 @@ def build_parser() -> argparse.ArgumentParser:
     create.set_defaults(func=run_dataset_create)
     verify = dsub.add_parser("verify", help="replay every episode's actions and compare with the record")
     verify.add_argument("id", help="Minari dataset id")
-    verify.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bar")
+    _add_progress_argument(verify)
     verify.set_defaults(func=run_dataset_verify)
 
     # `benchmark` and `analyze` hand their arguments on (see main); listed here for --help.

@@ -41,7 +41,7 @@ from underactuated2r.analysis.lie import (
 )
 from underactuated2r.analysis.properties import numerical_rank
 from underactuated2r.analysis.symbolic import H_SYMBOL, STATE_SYMBOLS, reduced_fields
-from underactuated2r.control.paper_scheme import input_polynomial
+from underactuated2r.control.planner import paper_family_coefficients
 
 __all__ = [
     "PAPER_BASIS",
@@ -409,7 +409,7 @@ def epsilon_check(
     x0 = np.array([0.0, theta20, 0.0, 0.0])
     rows = []
     for eps in epsilons:
-        coefficients = eps * input_polynomial(*a)
+        coefficients = eps * paper_family_coefficients(*a)
         x1 = model.integrate_acceleration_polynomial(params, x0, coefficients, 1.0, n_steps)
         true_z3 = float(np.asarray(z_of_x(x1), dtype=float)[2])
         ours = _integrate_polynomial_system(ours_f, ours_g, coefficients)[2]

@@ -1,7 +1,7 @@
-"""Controllers, all with the SB3 ``predict`` / ``reset`` interface of :class:`Controller`."""
+"""Controllers, all :class:`~underactuated2r.control.base.Policy` objects through :class:`Controller`."""
 
-from underactuated2r.control.base import Controller, decode_observation
+from underactuated2r.control.base import Controller, Policy, decode_observation
 from underactuated2r.control.expert import SteeringExpert
 from underactuated2r.control.paper_scheme import PaperSchemeController
 
-__all__ = ["Controller", "PaperSchemeController", "SteeringExpert", "decode_observation"]
+__all__ = ["Controller", "PaperSchemeController", "Policy", "SteeringExpert", "decode_observation"]

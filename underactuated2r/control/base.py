@@ -1,22 +1,50 @@
-"""The one controller interface: Stable-Baselines3's ``predict`` / ``reset``.
+"""The one policy interface, Stable-Baselines3's ``predict`` / ``reset``, and the controller base class.
 
-Every controller of the package (the reference expert, the paper's scheme, baselines)
-derives from :class:`Controller`, so any rollout loop or evaluation harness can treat it
-exactly like an SB3 model. A controller reads the env's observation, decodes the raw
-state and target from it (see :func:`decode_observation`), and returns a normalised
-torque action in ``[-1, 1]``.
+:class:`Policy` is what every rollout loop and the evaluation harness drive: a trained
+SB3 agent, the reference expert, the paper's scheme or any wrapper of them. Every
+controller of the package derives from :class:`Controller`, a :class:`Policy` that reads
+the env's observation, decodes the raw state and target from it (see
+:func:`decode_observation`), and returns a normalised torque action in ``[-1, 1]``.
 """
 
 from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
-from typing import Any
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from underactuated2r._validate import positive
+
+__all__ = ["OBSERVATION_DIM", "Controller", "Policy", "decode_observation"]
+
 OBSERVATION_DIM = 12
+
+
+@runtime_checkable
+class Policy(Protocol):
+    """SB3's ``predict`` interface plus ``reset``: what the harness and every rollout loop call.
+
+    ``predict`` maps an observation to ``(action, state)``, where ``state`` is a
+    recurrent state handed back on the next call (``None`` for feed-forward policies).
+    ``reset`` is called before the first step of every episode.
+    """
+
+    def predict(
+        self,
+        observation: Any,
+        state: Any = None,
+        episode_start: Any = None,
+        deterministic: bool = True,
+    ) -> tuple[Any, Any]:
+        """The action for ``observation`` and the policy's next recurrent state."""
+        ...
+
+    def reset(self) -> None:
+        """Forget the episode: the next ``predict`` starts a new one."""
+        ...
 
 
 def decode_observation(
@@ -41,7 +69,7 @@ def decode_observation(
     return state, target
 
 
-class Controller(ABC):
+class Controller(Policy, ABC):
     """Base class: SB3-style ``predict(obs, state, episode_start, deterministic) -> (action, state)``.
 
     Subclasses implement :meth:`compute_torque` on the decoded state and may override
@@ -55,12 +83,9 @@ class Controller(ABC):
     """
 
     def __init__(self, dt: float, torque_limit: float, speed_scale: float = 10.0) -> None:
-        for name, value in (("dt", dt), ("torque_limit", torque_limit), ("speed_scale", speed_scale)):
-            if not (isinstance(value, (int, float, np.floating)) and math.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
-        self.dt = float(dt)
-        self.torque_limit = float(torque_limit)
-        self.speed_scale = float(speed_scale)
+        self.dt = positive("dt", dt)
+        self.torque_limit = positive("torque_limit", torque_limit)
+        self.speed_scale = positive("speed_scale", speed_scale)
         self.step_count = 0
         self.diagnostics: dict[str, Any] = {}
 

@@ -3,8 +3,10 @@
 Every cycle (Lucibello & Oriolo's iterative steering):
 
 1. **Plan** from the measured state: :class:`~underactuated2r.control.planner.CyclePlanner`
-   solves the cycle equations by shooting through the model's own discrete flow, with
-   the current estimate of ``H``.
+   solves the cycle equations by shooting through the model's discrete flow (torque held
+   over each control step, RK4 with 4 substeps per step by default), with the current
+   estimate of ``H``. The env integrates with 8 substeps; the difference between the two
+   flows is O(h^4) in the substep ``h`` and the tracking loop absorbs it.
 2. **Execute** at the control rate: computed-torque feedforward from the plan plus a
    full-state time-varying LQR along the planned trajectory
    (:mod:`~underactuated2r.control.tracking`).
@@ -23,6 +25,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from underactuated2r._validate import finite, integer, positive
 from underactuated2r.control.base import OBSERVATION_DIM, Controller
 from underactuated2r.control.identification import HEstimator, InertiaEstimator
 from underactuated2r.control.planner import (
@@ -53,7 +56,9 @@ class SteeringExpert(Controller):
             rest-to-rest. A rest-to-rest maneuver does not shrink with the error (notes
             §4), so contracting in several cycles costs more cycles without making any of
             them smaller or safer.
-        substeps: RK4 substeps per control step of the planning model.
+        substeps: RK4 substeps per control step of the planning model (default 4, while
+            the env uses 8: the plan differs from the env's flow by O(h^4), which the
+            TVLQR absorbs; ``benchmarks/planning_substeps.py`` compares 4 with 8).
         speed_scale: the env's observation speed scale (rad/s).
         identify: estimate ``H`` online and plan with the estimate.
         library: warm-start library: True builds/loads the default one for the model's
@@ -92,27 +97,20 @@ class SteeringExpert(Controller):
         super().__init__(dt, torque_limit, speed_scale)
         if params is not None and not isinstance(params, ArmParameters):
             raise ValueError(f"params must be an ArmParameters, got {type(params).__name__}")
-        if not (isinstance(period, (int, float)) and math.isfinite(period) and period > 0):
-            raise ValueError(f"period must be a finite number > 0 s, got {period!r}")
-        if period < dt:
-            raise ValueError(f"period must be >= dt = {dt} s, got {period!r}")
-        if not (isinstance(eta, (int, float)) and math.isfinite(eta) and 0.0 <= eta < 1.0):
-            raise ValueError(f"eta must lie in [0, 1), got {eta!r}")
-        if isinstance(substeps, bool) or not isinstance(substeps, int) or not 1 <= substeps <= 1000:
-            raise ValueError(f"substeps must be an integer in [1, 1000], got {substeps!r}")
-        for name, value in (
-            ("hold_position_tolerance", hold_position_tolerance),
-            ("hold_speed_tolerance", hold_speed_tolerance),
-            ("brake_time", brake_time),
-        ):
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+        period = positive("period", period)
+        if period < self.dt:
+            raise ValueError(f"period must be >= dt = {self.dt} s, got {period!r}")
+        eta = finite("eta", eta, low=0.0, high=1.0, high_open=True)
+        substeps = integer("substeps", substeps, low=1, high=1000)
+        hold_position_tolerance = positive("hold_position_tolerance", hold_position_tolerance)
+        hold_speed_tolerance = positive("hold_speed_tolerance", hold_speed_tolerance)
+        brake_time = positive("brake_time", brake_time)
         self.params = params or ArmParameters()
-        self.period, self.eta = float(period), float(eta)
+        self.period, self.eta = period, eta
         self.identify = bool(identify)
-        self.hold_position_tolerance = float(hold_position_tolerance)
-        self.hold_speed_tolerance = float(hold_speed_tolerance)
-        self.brake_steps = max(1, round(brake_time / dt))
+        self.hold_position_tolerance = hold_position_tolerance
+        self.hold_speed_tolerance = hold_speed_tolerance
+        self.brake_steps = max(1, round(brake_time / self.dt))
         self.tracking = tracking or TrackingWeights()
         self.seed = int(seed)
         self.horizon_steps = None if horizon_steps is None else int(horizon_steps)
@@ -129,7 +127,10 @@ class SteeringExpert(Controller):
 
     @classmethod
     def from_env(cls, env: Any, **overrides: Any) -> SteeringExpert:
-        """Build from the env's nominal parameters, ``dt``, torque limit and speed scale."""
+        """Build from the env's nominal parameters, ``dt``, torque limit, speed scale and time limit.
+
+        The planning model keeps its own ``substeps`` (4 unless overridden), not the env's.
+        """
         kwargs = cls.settings_from_env(env)
         spec = getattr(env, "spec", None)
         if spec is not None and spec.max_episode_steps:

@@ -38,6 +38,7 @@ Period. The paper uses ``T = 1`` s. For another period the equations are solved 
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from fractions import Fraction
@@ -47,16 +48,17 @@ import numpy as np
 from numpy.typing import NDArray
 
 from underactuated2r import model
+from underactuated2r._validate import choice, finite_array, positive
 from underactuated2r.control.base import Controller
+from underactuated2r.control.planner import paper_family_coefficients
 from underactuated2r.metrics import wrap_angle
 
 __all__ = [
     "DERIVED",
     "PRINTED",
     "CoefficientSet",
-    "CyclePlan",
+    "PaperCyclePlan",
     "PaperSchemeController",
-    "input_polynomial",
     "p_coefficients",
     "plan_cycle",
 ]
@@ -289,20 +291,15 @@ def newton_raphson(
     return NewtonResult(True, best[1], best[2], best[3], best[4], n_ok)
 
 
-def input_polynomial(a1: float, a2: float, a3: float) -> NDArray[np.float64]:
-    """Ascending coefficients ``[c0..c5]`` of Eq. (33)."""
-    return np.array([0.0, a1, a2, a3, -(10 * a1 + 5 * a2 + 2.5 * a3), 9 * a1 + 4 * a2 + 1.5 * a3])
-
-
 def _effort(a1: float, a2: float, a3: float) -> float:
-    c = input_polynomial(a1, a2, a3)
+    c = paper_family_coefficients(a1, a2, a3)
     sq = np.convolve(c, c)
     return float(np.sum(sq / np.arange(1, sq.size + 1)))
 
 
 @dataclass(frozen=True)
-class CyclePlan:
-    """One cycle's plan; ``status`` is ``solved``, ``no_real_solution``, ``newton_failed`` or ``singular_point``."""
+class PaperCyclePlan:
+    """One cycle of the paper's scheme, Eqs. (42)-(44); ``status`` is ``solved``, ``no_real_solution``, ``newton_failed`` or ``singular_point``."""
 
     status: str
     polynomial: NDArray[np.float64]  # ascending coefficients of u(s), rad/s^2
@@ -350,17 +347,17 @@ def plan_cycle(
     H: float,
     eta: tuple[float, float] = (0.5, 0.5),
     period: float = 1.0,
-) -> CyclePlan:
+) -> PaperCyclePlan:
     """Solve (42)-(44) for one cycle; never raises on unsolvable data, returns a ``status`` instead."""
     zero = np.zeros(6)
     bound = float(((1 - eta[0]) * e1) ** 2)
     s20, c20 = math.sin(theta20), math.cos(theta20)
     if abs(s20 * c20) < SINGULAR_TOLERANCE:
-        return CyclePlan("singular_point", zero, (0.0, 0.0, 0.0), math.nan, 0, 0, e1, e2, theta20, (), (), None, bound)
+        return PaperCyclePlan("singular_point", zero, (0.0, 0.0, 0.0), math.nan, 0, 0, e1, e2, theta20, (), (), None, bound)
     p1, p2 = p_coefficients(coefficients, e1, e2, eta, H, theta20)
     certificate = no_real_solution_certificate(p1, p2)
     if certificate is not None:
-        return CyclePlan(
+        return PaperCyclePlan(
             "no_real_solution", zero, (0.0, 0.0, 0.0), math.nan, 0, 0, e1, e2, theta20, tuple(p1), tuple(p2),
             certificate, bound,
         )  # fmt: skip
@@ -369,8 +366,8 @@ def plan_cycle(
     a2 = -(float(D1) * result.a1 + float(D3) * result.a3 + d4)
     status = "solved" if result.converged else "newton_failed"
     scaled = (result.a1 / period**2, a2 / period**2, result.a3 / period**2)
-    poly = input_polynomial(*scaled) if result.converged else zero
-    return CyclePlan(
+    poly = paper_family_coefficients(*scaled) if result.converged else zero
+    return PaperCyclePlan(
         status, poly, scaled, result.residual, result.iterations, result.n_converged_starts, e1, e2, theta20,
         tuple(p1), tuple(p2), None, bound,
     )  # fmt: skip
@@ -409,25 +406,22 @@ class PaperSchemeController(Controller):
         super().__init__(dt, torque_limit, speed_scale)
         if not isinstance(params, model.ArmParameters):
             raise ValueError(f"params must be an ArmParameters, got {type(params).__name__}")
-        if not (isinstance(period, (int, float)) and math.isfinite(period) and period > 0):
-            raise ValueError(f"period must be a finite number > 0 s, got {period!r}")
+        period = positive("period", period)
         steps = round(period / self.dt)
         if steps < 1 or abs(steps * self.dt - period) > 1e-9 * max(1.0, period):
             raise ValueError(f"period must be a whole multiple of dt = {self.dt} s, got {period!r}")
-        eta_pair = tuple(float(v) for v in eta)
-        if len(eta_pair) != 2 or not all(0.0 < v < 1.0 for v in eta_pair):
+        eta_pair = finite_array("eta", eta, shape=(2,))
+        if not np.all((eta_pair > 0.0) & (eta_pair < 1.0)):
             raise ValueError(f"eta must be two numbers in (0, 1), got {eta!r}")
-        if coefficients not in COEFFICIENT_SETS:
-            raise ValueError(f"coefficients must be 'printed' or 'derived', got {coefficients!r}")
-        if approximation_point not in ("target", "cycle_start"):
-            raise ValueError(f"approximation_point must be 'target' or 'cycle_start', got {approximation_point!r}")
+        choice("coefficients", coefficients, COEFFICIENT_SETS)
+        choice("approximation_point", approximation_point, ("target", "cycle_start"))
         self.params = params
-        self.period = float(period)
+        self.period = period
         self.steps_per_cycle = int(steps)
-        self.eta: tuple[float, float] = (eta_pair[0], eta_pair[1])
+        self.eta: tuple[float, float] = (float(eta_pair[0]), float(eta_pair[1]))
         self.coefficient_set = COEFFICIENT_SETS[coefficients]
         self.approximation_point = approximation_point
-        self._plan: CyclePlan | None = None
+        self._plan: PaperCyclePlan | None = None
         self.reset()
 
     @classmethod
@@ -441,14 +435,14 @@ class PaperSchemeController(Controller):
         self._plan = None
         self.diagnostics = {"coefficients": self.coefficient_set.name, "cycles": [], "status_counts": {}}
 
-    def _replan(self, state: NDArray[np.float64], target: NDArray[np.float64]) -> CyclePlan:
+    def _replan(self, state: NDArray[np.float64], target: NDArray[np.float64]) -> PaperCyclePlan:
         e1 = float(wrap_angle(float(target[0] - state[0])))
         e2 = float(wrap_angle(float(target[1] - state[1])))
         theta20 = float(target[1]) if self.approximation_point == "target" else float(state[1])
         try:
             plan = plan_cycle(self.coefficient_set, e1, e2, theta20, self.params.H, self.eta, self.period)
         except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:  # never raise mid-episode
-            plan = CyclePlan("newton_failed", np.zeros(6), (0.0, 0.0, 0.0), math.nan, 0, 0, e1, e2, theta20, (), ())
+            plan = PaperCyclePlan("newton_failed", np.zeros(6), (0.0, 0.0, 0.0), math.nan, 0, 0, e1, e2, theta20, (), ())
             self.diagnostics["last_fault"] = f"planning raised {type(exc).__name__}: {exc}"
         record = plan.as_dict()
         record.update(
@@ -470,3 +464,18 @@ class PaperSchemeController(Controller):
         s = (k + 0.5) * self.dt / self.period
         u = float(np.polynomial.polynomial.polyval(s, self._plan.polynomial))
         return float(model.torque_for_acceleration(self.params, state, u))
+
+
+def __getattr__(name: str) -> Any:
+    # Old names of moved or renamed objects: still importable, with a warning.
+    moved = {
+        "input_polynomial": ("underactuated2r.control.planner.paper_family_coefficients", paper_family_coefficients),
+        "CyclePlan": ("underactuated2r.control.paper_scheme.PaperCyclePlan", PaperCyclePlan),
+    }
+    if name in moved:
+        new_name, value = moved[name]
+        warnings.warn(
+            f"underactuated2r.control.paper_scheme.{name} is deprecated; use {new_name}", DeprecationWarning, stacklevel=2
+        )
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

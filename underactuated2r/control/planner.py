@@ -12,10 +12,13 @@ dtheta1(0)`` into the polynomial, which leaves a nonzero start speed uncorrected
 
     theta_i(T) = theta_id - eta e_i(0)   (contraction, Eq. 29),   dtheta_1(T) = dtheta_2(T) = 0.
 
-The flow map is the expert model's own discrete flow: the computed torque of the planned
-acceleration is held over each control step and integrated by RK4
+The flow map is the planning model's discrete flow: the computed torque of the planned
+acceleration is held over each control step and integrated by RK4 with
+``PlannerConfig.substeps`` substeps per step (4 by default; the env uses 8, and the
+difference between the two flows is O(h^4) in the substep ``h``)
 (:func:`underactuated2r.model.rollout_acceleration_polynomial_zoh`), so a plan is exactly
-executable on its model, at the env's control rate. With ``K >= 4`` unknowns and 4
+executable on its model at the env's control rate, and within that discretisation
+difference on the env. With ``K >= 4`` unknowns and 4
 equations the solver takes least-norm damped Gauss-Newton (Levenberg-Marquardt) steps
 with finite-difference Jacobians; every perturbation of every candidate goes into one
 batched integration per iteration.
@@ -28,30 +31,65 @@ Warm starts come from the previous plan and from a library of rest-to-rest solut
 ``(theta2(0), e1, e2)`` (the problem is invariant under a shift of theta1 and under the
 mirror ``theta -> -theta``), then from random multi-starts, then from intermediate
 targets.
+
+The warm-start library is built once per ``H`` and cached on disk
+(:func:`default_library`, :func:`library_cache_root`). Its cache key covers everything
+that determines it: the package version, the source of this module and of the model,
+the ``.npz`` layout and the library's own settings, so a code change never reuses a
+stale library.
 """
 
 from __future__ import annotations
 
+import hashlib
 import math
+import os
 import time
 from dataclasses import dataclass, field
 from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 from numpy.polynomial import legendre, polynomial
 from numpy.typing import NDArray
 
+import underactuated2r
+from underactuated2r import model as _model
+from underactuated2r._progress import notice
+from underactuated2r._validate import finite, integer, positive
 from underactuated2r.metrics import wrap_angle
 from underactuated2r.model import ArmParameters, integrate_acceleration_polynomial, rollout_acceleration_polynomial_zoh
 
+__all__ = [
+    "LIBRARY_SCHEMA",
+    "CyclePlan",
+    "CyclePlanner",
+    "PlannerConfig",
+    "ShootingProblem",
+    "SolutionLibrary",
+    "basis_matrix",
+    "build_library",
+    "default_library",
+    "library_cache_key",
+    "library_cache_path",
+    "library_cache_root",
+    "library_source_files",
+    "paper_family_coefficients",
+    "solve_batch",
+    "with_H",
+    "with_inertias",
+]
+
 FloatArray = NDArray[np.float64]
+
+#: Version of the library's ``.npz`` layout (the arrays :meth:`SolutionLibrary.save` writes).
+LIBRARY_SCHEMA = 1
 
 
 @lru_cache(maxsize=8)
 def basis_matrix(n_basis: int) -> FloatArray:
     """Row ``k``: ascending monomial coefficients in ``s`` of ``s (1 - s) P_k(2 s - 1)``, shape ``(K, K + 2)``."""
-    if n_basis < 1:
-        raise ValueError(f"n_basis must be >= 1, got {n_basis}")
+    integer("n_basis", n_basis, low=1)
     rows = np.zeros((n_basis, n_basis + 2))
     for k in range(n_basis):
         in_x = legendre.leg2poly(np.eye(n_basis)[k, : k + 1])
@@ -65,7 +103,12 @@ def basis_matrix(n_basis: int) -> FloatArray:
 
 
 def paper_family_coefficients(a1: float, a2: float, a3: float) -> FloatArray:
-    """The paper's Eq. (33) as ascending monomial coefficients: ``u(0) = u(1) = 0`` and ``int u = 0``."""
+    """The paper's input polynomial, Eq. (33), as ascending monomial coefficients ``[c0..c5]`` in ``s = t / T``.
+
+    ``u(0) = u(1) = 0`` and ``int_0^1 u ds = 0``. The one definition of the paper's
+    family: :mod:`underactuated2r.control.paper_scheme` plans with it, and the planner's
+    Legendre basis contains it.
+    """
     return np.array(
         [0.0, a1, a2, a3, -(10 * a1 + 5 * a2 + 2.5 * a3), 9 * a1 + 4 * a2 + 1.5 * a3],
         dtype=np.float64,
@@ -78,8 +121,7 @@ def with_H(params: ArmParameters, H: float) -> ArmParameters:
     The planned motion depends on the arm only through ``H``; the torques also depend on
     the other inertias, which keep their nominal values.
     """
-    if not (math.isfinite(H) and H > 0):
-        raise ValueError(f"H must be finite and > 0, got {H!r}")
+    H = positive("H", H)
     return params.scaled(l1=H / params.H)
 
 
@@ -89,7 +131,7 @@ class PlannerConfig:
 
     Attributes:
         n_basis: number of Legendre terms ``K`` (>= 4: four shooting equations).
-        substeps: RK4 substeps per control step of the planning model.
+        substeps: RK4 substeps per control step of the planning model's discrete flow.
         torque_margin: plans keep ``peak |tau| <= torque_margin * torque_limit``.
         max_period_factor: the period never grows beyond this multiple of the default.
         tolerance: shooting residual accepted (rad, and rad for speed times ``T``).
@@ -116,12 +158,10 @@ class PlannerConfig:
     library_candidates: int = 6
 
     def __post_init__(self) -> None:
-        if not 4 <= self.n_basis <= 16:
-            raise ValueError(f"PlannerConfig.n_basis must lie in [4, 16], got {self.n_basis}")
-        if not 0.0 < self.torque_margin <= 1.0:
-            raise ValueError(f"PlannerConfig.torque_margin must lie in (0, 1], got {self.torque_margin}")
-        if not self.max_period_factor >= 1.0:
-            raise ValueError(f"PlannerConfig.max_period_factor must be >= 1, got {self.max_period_factor}")
+        integer("PlannerConfig.n_basis", self.n_basis, low=4, high=16)
+        integer("PlannerConfig.substeps", self.substeps, low=1, high=1000)
+        finite("PlannerConfig.torque_margin", self.torque_margin, low=0.0, high=1.0, low_open=True)
+        finite("PlannerConfig.max_period_factor", self.max_period_factor, low=1.0)
 
 
 @dataclass
@@ -372,16 +412,12 @@ class CyclePlanner:
         library: SolutionLibrary | None = None,
         seed: int = 0,
     ) -> None:
-        if not (math.isfinite(period) and period > 0):
-            raise ValueError(f"period must be finite and > 0 s, got {period!r}")
-        if not (math.isfinite(eta) and 0.0 <= eta < 1.0):
-            raise ValueError(f"eta must lie in [0, 1), got {eta!r}")
-        if not (math.isfinite(dt) and 0 < dt <= period):
-            raise ValueError(f"dt must lie in (0, period={period}] s, got {dt!r}")
-        if not (math.isfinite(torque_limit) and torque_limit > 0):
-            raise ValueError(f"torque_limit must be finite and > 0 N m, got {torque_limit!r}")
-        self.params, self.dt, self.torque_limit = params, float(dt), float(torque_limit)
-        self.period, self.eta = self._round_period(period), float(eta)
+        period = positive("period", period)
+        eta = finite("eta", eta, low=0.0, high=1.0, high_open=True)
+        dt = finite("dt", dt, low=0.0, high=period, low_open=True)
+        torque_limit = positive("torque_limit", torque_limit)
+        self.params, self.dt, self.torque_limit = params, dt, torque_limit
+        self.period, self.eta = self._round_period(period), eta
         self.config = config or PlannerConfig()
         self.library = library
         self.rng = np.random.default_rng(seed)
@@ -509,39 +545,73 @@ class CyclePlanner:
         )  # fmt: skip
 
 
-def _cache_path(key: str) -> str:
-    import os
+#: Rough wall time of one library build on 2 cores, for the notice the user sees.
+LIBRARY_BUILD_TIME = "about a minute"
 
-    root = os.environ.get("UNDERACTUATED2R_CACHE", os.path.join(os.path.expanduser("~"), ".cache", "underactuated2r"))
-    return os.path.join(root, f"steering_library_{key}.npz")
+
+def library_cache_root() -> Path:
+    """Where libraries are cached: ``$UNDERACTUATED2R_CACHE``, else ``$XDG_CACHE_HOME/underactuated2r``, else ``~/.cache/underactuated2r``."""
+    explicit = os.environ.get("UNDERACTUATED2R_CACHE")
+    if explicit:
+        return Path(explicit)
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    # The XDG spec says a relative XDG_CACHE_HOME is invalid and must be ignored.
+    if xdg and os.path.isabs(xdg):
+        return Path(xdg) / "underactuated2r"
+    return Path.home() / ".cache" / "underactuated2r"
+
+
+def library_source_files() -> list[Path]:
+    """The source files that determine a library: this module and the model (every ``*.py`` of its package)."""
+    model_file = Path(_model.__file__)
+    model_files = sorted(model_file.parent.rglob("*.py")) if model_file.name == "__init__.py" else [model_file]
+    return [Path(__file__), *model_files]
+
+
+def library_cache_key(H: float, n_basis: int, coarse_steps: int) -> str:
+    """A digest of everything a cached library depends on: settings, version, layout and source code."""
+    digest = hashlib.sha256()
+    digest.update(f"schema={LIBRARY_SCHEMA};version={underactuated2r.__version__};".encode())
+    digest.update(f"H={H:.6f};n_basis={n_basis};coarse_steps={coarse_steps};".encode())
+    for path in library_source_files():
+        source = path.read_bytes()
+        digest.update(f"{path.name}:{len(source)}:".encode())
+        digest.update(source)
+    return digest.hexdigest()[:16]
+
+
+def library_cache_path(key: str) -> Path:
+    """The ``.npz`` file of the library with cache key ``key``."""
+    return library_cache_root() / f"steering_library_{key}.npz"
 
 
 @lru_cache(maxsize=4)
 def default_library(H: float = 1.5, n_basis: int = 8, coarse_steps: int = 60) -> SolutionLibrary:
-    """The warm-start library for a model with this ``H``, built once (about a minute) and cached on disk.
+    """The warm-start library for a model with this ``H``, built once and cached on disk.
 
     The rest-to-rest problem in normalised time depends on the arm only through ``H``, so
-    one library serves every period and torque limit. Set ``UNDERACTUATED2R_CACHE`` to move
-    the cache.
+    one library serves every period and torque limit. The build is deterministic (seeded
+    multi-starts), so the same code gives the same library on every machine; it prints one
+    line on stderr while it runs. The cache lives in :func:`library_cache_root`.
     """
-    import hashlib
-    import os
-
-    key = hashlib.sha1(f"v1-{H:.6f}-{n_basis}-{coarse_steps}".encode()).hexdigest()[:12]
-    path = _cache_path(key)
-    if os.path.exists(path):
+    path = library_cache_path(library_cache_key(H, n_basis, coarse_steps))
+    if path.exists():
         try:
-            return SolutionLibrary.load(path)
+            return SolutionLibrary.load(str(path))
         except (OSError, ValueError, KeyError):
             pass  # a corrupt cache is rebuilt below
+    notice(
+        f"building the expert's warm-start library for H = {H:g} (once, {LIBRARY_BUILD_TIME});"
+        f" it will be cached at {path}"
+    )
     # Any arm with this H gives the same planned motion; uniform rods with l1 scaled give it.
     base = ArmParameters()
     config = PlannerConfig(n_basis=n_basis, coarse_steps=coarse_steps)
     library = build_library(with_H(base, H), config=config, theta2_grid=np.linspace(0.0, math.pi, 19))
     try:
-        os.makedirs(os.path.dirname(path), exist_ok=True)
-        tmp = path + f".{os.getpid()}.tmp.npz"
-        library.save(tmp)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f"{path.stem}.{os.getpid()}.tmp.npz")
+        library.save(str(tmp))
         os.replace(tmp, path)
     except OSError:
         pass  # caching is an optimisation only

@@ -15,15 +15,17 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
+from underactuated2r._validate import finite
+from underactuated2r.control.base import Policy
 from underactuated2r.control.expert import SteeringExpert
+
+__all__ = ["DEFAULT_RESIDUAL_SCALE", "ResidualExpertWrapper", "ResidualPolicy"]
 
 DEFAULT_RESIDUAL_SCALE = 0.2
 
 
 def _check_scale(residual_scale: float) -> float:
-    if not (np.isfinite(residual_scale) and 0.0 < residual_scale <= 2.0):
-        raise ValueError(f"residual_scale must lie in (0, 2], got {residual_scale!r}")
-    return float(residual_scale)
+    return finite("residual_scale", residual_scale, low=0.0, high=2.0, low_open=True)
 
 
 def _compose(expert_action: NDArray[np.float32], residual: Any, scale: float) -> NDArray[np.float32]:
@@ -62,8 +64,8 @@ class ResidualExpertWrapper(gym.Wrapper):
         return self._augment(obs), reward, terminated, truncated, info
 
 
-class ResidualPolicy:
-    """Expert plus a trained residual model, with SB3's ``predict`` for the shared harness."""
+class ResidualPolicy(Policy):
+    """Expert plus a trained residual model: a :class:`Policy` for the shared harness."""
 
     def __init__(
         self,

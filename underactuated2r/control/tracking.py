@@ -15,8 +15,11 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from underactuated2r._validate import positive
 from underactuated2r.metrics import wrap_angle
 from underactuated2r.model import ArmParameters, step_jacobians
+
+__all__ = ["TrackingWeights", "state_deviation", "tvlqr_gains"]
 
 FloatArray = NDArray[np.float64]
 
@@ -39,8 +42,7 @@ class TrackingWeights:
 
     def __post_init__(self) -> None:
         for name in ("position", "speed", "torque", "terminal_factor"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"TrackingWeights.{name} must be > 0, got {getattr(self, name)!r}")
+            positive(f"TrackingWeights.{name}", getattr(self, name))
 
 
 def tvlqr_gains(

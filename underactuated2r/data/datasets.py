@@ -30,12 +30,9 @@ wider state coverage of a noisy expert. The noise of episode ``i`` is drawn from
 from __future__ import annotations
 
 import importlib.util
-import math
 import shutil
 import subprocess
 import warnings
-from collections.abc import Callable
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -43,72 +40,36 @@ import gymnasium as gym
 import numpy as np
 
 import underactuated2r
-from underactuated2r import ENV_ID
+from underactuated2r import _progress
+from underactuated2r._validate import integer, nonnegative
+from underactuated2r.control.base import Policy
+from underactuated2r.evaluation.policies import POLICIES
+from underactuated2r.evaluation.policies import resolve_policy as _resolve_policy
 from underactuated2r.metrics import episode_metrics
 
-POLICIES = ("expert", "paper")
+__all__ = [
+    "BufferRecorder",
+    "NoisyObservationPolicy",
+    "collector_available",
+    "create_dataset",
+    "default_dataset_id",
+    "replay_episode",
+]
+
 DEFAULT_AUTHOR = "underactuated2r developers"
 #: Episodes of the uniform-random policy behind ``ref_min_score`` (cheap: env steps only).
 REFERENCE_RANDOM_EPISODES = 10
 
 
-@dataclass
-class PolicySource:
-    """A resolved ``--policy``: how to build it on an env, and which env it expects."""
-
-    name: str
-    build: Callable[[gym.Env], Any]
-    env_id: str = ENV_ID
-    env_kwargs: dict[str, Any] = field(default_factory=dict)
-
-
-def resolve_policy(policy: str | Path, coefficients: str = "printed") -> PolicySource:
-    """``"expert"`` (SteeringExpert), ``"paper"`` (the paper's scheme) or a path to an SB3 agent.
-
-    An SB3 agent is a folder written by ``baselines/train.py`` or a model ``.zip``; its
-    ``config.yml``, when present, supplies the env id and env kwargs it was trained on.
-    Raises ``ValueError`` naming ``policy`` for anything else.
-    """
-    if isinstance(policy, str) and policy == "expert":
-        from underactuated2r.control import SteeringExpert
-
-        return PolicySource("expert", SteeringExpert.from_env)
-    if isinstance(policy, str) and policy == "paper":
-        from underactuated2r.control import PaperSchemeController
-
-        if coefficients not in ("printed", "derived"):
-            raise ValueError(f"coefficients must be 'printed' or 'derived', got {coefficients!r}")
-        return PolicySource(
-            f"paper-{coefficients}", lambda env: PaperSchemeController.from_env(env, coefficients=coefficients)
-        )
-    path = Path(policy)
-    if not path.exists():
-        raise ValueError(
-            f"policy must be one of {POLICIES} or a path to an SB3 agent folder or model .zip; no such file: {policy}"
-        )
-    try:
-        from underactuated2r.evaluation.agents import SB3Agent
-    except ImportError as exc:  # pragma: no cover - the rl extra is missing
-        raise ImportError(f"SB3 policies need the rl extra: pip install 'underactuated2r[rl]' ({exc})") from exc
-    try:
-        agent = SB3Agent.load(path)
-    except ValueError:
-        raise
-    except Exception as exc:  # a corrupt zip or an unknown algorithm: still a bad --policy
-        raise ValueError(f"policy {policy}: not a loadable SB3 agent ({type(exc).__name__}: {exc})") from exc
-    return PolicySource(f"sb3:{path}", lambda env: agent, env_id=agent.env_id, env_kwargs=agent.env_kwargs)
-
-
-class NoisyObservationPolicy:
-    """Wraps a policy so that it sees ``obs + N(0, sigma^2)``; SB3's ``predict``/``reset`` interface.
+class NoisyObservationPolicy(Policy):
+    """Wraps a policy so that it sees ``obs + N(0, sigma^2)``; a :class:`Policy` itself.
 
     Only the policy's input is perturbed; the env (and any recorder around it) is not.
     """
 
-    def __init__(self, policy: Any, sigma: float, rng: np.random.Generator | None = None) -> None:
-        if not (math.isfinite(sigma) and sigma >= 0):
-            raise ValueError(f"observation_noise must be a finite number >= 0, got {sigma!r}")
-        self.policy, self.sigma = policy, float(sigma)
+    def __init__(self, policy: Policy, sigma: float, rng: np.random.Generator | None = None) -> None:
+        self.sigma = nonnegative("observation_noise", sigma)
+        self.policy = policy
         self.rng = rng if rng is not None else np.random.default_rng()
 
     @property
@@ -236,16 +197,6 @@ def _code_permalink() -> str:
     return f"underactuated2r {where}: underactuated2r/data/datasets.py (create_dataset)"
 
 
-def _progress(iterable: Any, total: int, enabled: bool, desc: str) -> Any:
-    if not enabled:
-        return iterable
-    try:
-        from tqdm.auto import tqdm
-    except ImportError:  # progress bars are optional
-        return iterable
-    return tqdm(iterable, total=total, desc=desc, unit="episode")
-
-
 def _random_policy_return(env_id: str, env_kwargs: dict[str, Any], seed: int, episodes: int) -> float:
     """Mean return of uniform random actions on the same tasks (seeds ``seed + i``)."""
     env = gym.make(env_id, **env_kwargs)
@@ -286,7 +237,8 @@ def create_dataset(
     """Record ``episodes`` episodes of ``policy`` as the Minari dataset ``dataset_id`` and return it.
 
     Args:
-        policy: ``"expert"``, ``"paper"`` or a path to an SB3 agent (see :func:`resolve_policy`).
+        policy: ``"expert"``, ``"paper"`` or a path to an SB3 agent (see
+            :func:`underactuated2r.evaluation.policies.resolve_policy`).
         episodes: number of episodes, >= 1.
         seed: episode ``i`` is reset with ``seed + i``. Use seeds below 10 000 for
             training data; evaluation suites use seeds >= 10 000.
@@ -300,27 +252,20 @@ def create_dataset(
         author, author_email, code_permalink, description: dataset metadata (Minari
             warns that an email is recommended; the project has no shared address, so
             that warning is silenced when none is given).
-        progress: show a progress bar over episodes (needs tqdm).
+        progress: show a progress bar over episodes on stderr.
         overwrite: replace an existing local dataset with the same id.
     """
     import minari
     from minari.storage import get_dataset_path
 
-    if isinstance(episodes, bool) or not isinstance(episodes, (int, np.integer)) or episodes < 1:
-        raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
-    if not (
-        isinstance(observation_noise, (int, float)) and math.isfinite(observation_noise) and observation_noise >= 0
-    ):
-        raise ValueError(f"observation_noise must be a finite number >= 0, got {observation_noise!r}")
-    if max_episode_steps is not None and (
-        isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, int) or max_episode_steps < 1
-    ):
-        raise ValueError(f"max_episode_steps must be an integer >= 1, got {max_episode_steps!r}")
+    episodes = integer("episodes", episodes, low=1)
+    seed = integer("seed", seed, low=0)
+    observation_noise = nonnegative("observation_noise", observation_noise)
+    if max_episode_steps is not None:
+        max_episode_steps = integer("max_episode_steps", max_episode_steps, low=1)
     if env_kwargs is not None and not isinstance(env_kwargs, dict):
         raise ValueError(f"env_kwargs must be a dict, got {type(env_kwargs).__name__}")
-    source = resolve_policy(policy, coefficients)  # a bad policy is named before a missing dataset id
+    source = _resolve_policy(policy, coefficients)  # a bad policy is named before a missing dataset id
     dataset_id = dataset_id or default_dataset_id(policy, observation_noise)
     from minari.dataset.minari_dataset import parse_dataset_id
 
@@ -351,7 +296,9 @@ def create_dataset(
     returns: list[float] = []
     successes = 0
     try:
-        bar = _progress(range(episodes), episodes, progress, f"recording {dataset_id}")
+        bar = _progress.progress(
+            range(episodes), enabled=progress, total=episodes, desc=f"recording {dataset_id}", unit="episode"
+        )
         for i in bar:
             obs, _ = recorder.reset(seed=seed + i)
             if isinstance(actor, NoisyObservationPolicy):
@@ -461,3 +408,19 @@ def replay_episode(dataset: Any, index: int) -> dict[str, float]:
         "terminations_equal": float(np.array_equal(terminations, episode.terminations)),
         "truncations_equal": float(np.array_equal(truncations, episode.truncations)),
     }
+
+
+_MOVED = {"resolve_policy", "PolicySource"}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _MOVED:
+        warnings.warn(
+            f"underactuated2r.data.datasets.{name} is deprecated; import it from underactuated2r.evaluation.policies",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        from underactuated2r.evaluation import policies
+
+        return getattr(policies, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

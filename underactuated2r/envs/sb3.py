@@ -22,6 +22,8 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices,
 from underactuated2r import MAX_EPISODE_STEPS
 from underactuated2r.envs.vector import Underactuated2RVectorEnv
 
+__all__ = ["SB3VecEnvAdapter", "make_sb3_vec_env"]
+
 
 class SB3VecEnvAdapter(VecEnv):
     """SB3 ``VecEnv`` view of a SAME_STEP :class:`Underactuated2RVectorEnv`."""

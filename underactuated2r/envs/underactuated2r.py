@@ -14,6 +14,7 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 
 from underactuated2r import model
+from underactuated2r._validate import finite_array, nonnegative, positive
 from underactuated2r.metrics import POS_TOL, VEL_TOL, success_from_errors
 from underactuated2r.model import ArmParameters
 from underactuated2r.tasks import DEFAULT_MAX_ERROR, DEFAULT_SINGULAR_MARGIN, TaskDistribution, distance_to_singular
@@ -130,7 +131,6 @@ class Underactuated2REnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 50}  # noqa: RUF012
-    goal_conditioned = False
 
     def __init__(
         self,
@@ -165,25 +165,17 @@ class Underactuated2REnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         model.validate_integration(dt, substeps)
         model.validate_friction_stiffness(self.params, dt, substeps)
         self.dt, self.substeps = float(dt), int(substeps)
-        _check_positive("torque_limit", torque_limit)
-        self.torque_limit = float(torque_limit)
-        for name, value in (
-            ("position_weight", position_weight),
-            ("velocity_weight", velocity_weight),
-            ("torque_weight", torque_weight),
-            ("success_bonus", success_bonus),
-        ):
-            _check_nonnegative(name, value)
-        self.position_weight, self.velocity_weight = float(position_weight), float(velocity_weight)
-        self.torque_weight, self.success_bonus = float(torque_weight), float(success_bonus)
+        self.torque_limit = positive("torque_limit", torque_limit)
+        self.position_weight = nonnegative("position_weight", position_weight)
+        self.velocity_weight = nonnegative("velocity_weight", velocity_weight)
+        self.torque_weight = nonnegative("torque_weight", torque_weight)
+        self.success_bonus = nonnegative("success_bonus", success_bonus)
         self.task_distribution = TaskDistribution(max_error, singular_margin, max_error_joint2)
-        _check_positive("pos_tol", pos_tol)
-        _check_positive("vel_tol", vel_tol)
-        self.pos_tol, self.vel_tol = float(pos_tol), float(vel_tol)
+        self.pos_tol = positive("pos_tol", pos_tol)
+        self.vel_tol = positive("vel_tol", vel_tol)
         self.terminate_on_success = bool(terminate_on_success)
-        _check_positive("speed_scale", speed_scale)
-        _check_positive("max_speed", max_speed)
-        self.speed_scale, self.max_speed = float(speed_scale), float(max_speed)
+        self.speed_scale = positive("speed_scale", speed_scale)
+        self.max_speed = positive("max_speed", max_speed)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         self.render_mode = render_mode
@@ -191,13 +183,7 @@ class Underactuated2REnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self.action_space = UniformBox(-1.0, 1.0, (1,), np.float32)
         obs_speed = self.max_speed / self.speed_scale
         high = np.array([1, 1, 1, 1, obs_speed, obs_speed, 1, 1, 1, 1, 1, 1], dtype=np.float32)
-        if self.goal_conditioned:
-            goal_box = spaces.Box(-high[:6], high[:6], dtype=np.float32)
-            self.observation_space = spaces.Dict(
-                {"observation": goal_box, "achieved_goal": goal_box, "desired_goal": goal_box}
-            )
-        else:
-            self.observation_space = spaces.Box(-high, high, dtype=np.float32)
+        self.observation_space = spaces.Box(-high, high, dtype=np.float32)
 
         self._coefficients = self.params.coefficients()
         self._state = np.zeros(4)
@@ -226,7 +212,7 @@ class Underactuated2REnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         obs, info = self._observe(False)
         if self.render_mode == "human":
             self.render()
-        return (self._goal_observation(obs) if self.goal_conditioned else obs), info
+        return obs, info
 
     def step(self, action: Any) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
         a = _action_value(action)
@@ -238,8 +224,8 @@ class Underactuated2REnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             model.step_into(self._coefficients, self._state, torque, self.dt, self.substeps, self._next_state)
         else:
             ext1, ext2 = self._external_torque
-            model.step_generalized_into(
-                self._coefficients, self._state, torque + ext1, ext2, self.dt, self.substeps, self._next_state
+            model.step_into(
+                self._coefficients, self._state, torque + ext1, self.dt, self.substeps, self._next_state, ext2
             )
         if not (math.isfinite(self._next_state[2]) and math.isfinite(self._next_state[3])):
             raise RuntimeError(f"integration diverged from state {self._state.tolist()} under torque {torque}")
@@ -249,11 +235,7 @@ class Underactuated2REnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._last_torque = torque
         obs, info = self._observe(clipped)
         success = info["is_success"]
-        if self.goal_conditioned:
-            obs = self._goal_observation(obs)
-            reward = float(self._goal_reward(obs["achieved_goal"], obs["desired_goal"]))
-        else:
-            reward = self.reward(info["error"][0], info["error"][1], self._state[2], self._state[3], a, success)
+        reward = self.reward(info["error"][0], info["error"][1], self._state[2], self._state[3], a, success)
         terminated = self.terminate_on_success and success
         if self.render_mode == "human":
             self.render()
@@ -290,21 +272,6 @@ class Underactuated2REnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             + self.torque_weight * action * action
         )
         return -cost + self.success_bonus * success
-
-    def _goal_reward(self, achieved_goal: Any, desired_goal: Any) -> Any:
-        a = np.asarray(achieved_goal, dtype=np.float64)
-        d = np.asarray(desired_goal, dtype=np.float64)
-        e1 = np.arctan2(d[..., 1] * a[..., 0] - d[..., 0] * a[..., 1], d[..., 0] * a[..., 0] + d[..., 1] * a[..., 1])
-        e2 = np.arctan2(d[..., 3] * a[..., 2] - d[..., 2] * a[..., 3], d[..., 2] * a[..., 2] + d[..., 3] * a[..., 3])
-        dq1 = (a[..., 4] - d[..., 4]) * self.speed_scale
-        dq2 = (a[..., 5] - d[..., 5]) * self.speed_scale
-        success = success_from_errors(e1, e2, dq1, dq2, self.pos_tol, self.vel_tol)
-        return self.reward(e1, e2, dq1, dq2, 0.0, success)
-
-    def _goal_observation(self, obs: NDArray[np.float32]) -> dict[str, NDArray[np.float32]]:
-        desired = np.zeros(6, dtype=np.float32)
-        desired[:4] = obs[6:10]
-        return {"observation": obs[:6].copy(), "achieved_goal": obs[:6].copy(), "desired_goal": desired}
 
     # ------------------------------------------------------------ perturbations
     def set_params(self, params: ArmParameters) -> None:
@@ -379,7 +346,7 @@ class Underactuated2REnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         allow_singular = bool(options.get("allow_singular", False))
         margin = self.task_distribution.singular_margin
         if "target" in options:
-            target = _finite_vector("target", options["target"], (2,))
+            target = finite_array("target", options["target"], sizes=(2,)).copy()
             if distance_to_singular(target[1]) < margin:
                 message = (
                     f"target theta2 = {target[1]:.4f} rad lies within singular_margin = {margin} rad of the singular "
@@ -391,7 +358,7 @@ class Underactuated2REnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         else:
             target = self.task_distribution.sample_target(rng)
         if "initial_state" in options:
-            initial = _finite_vector("initial_state", options["initial_state"], (2, 4))
+            initial = finite_array("initial_state", options["initial_state"], sizes=(2, 4)).copy()
             if initial.size == 2:
                 initial = np.concatenate([initial, [0.0, 0.0]])
             if np.any(np.abs(initial[2:]) > self.max_speed):
@@ -411,11 +378,43 @@ class Underactuated2RGoalEnv(Underactuated2REnv):
     Arguments, start, end and info are those of Underactuated2R-v0.
     """
 
-    goal_conditioned = True
+    def __init__(self, render_mode: str | None = None, **kwargs: Any) -> None:
+        super().__init__(render_mode, **kwargs)
+        arm = spaces.Box(self.observation_space.low[:6], self.observation_space.high[:6], dtype=np.float32)
+        self.observation_space = spaces.Dict({"observation": arm, "achieved_goal": arm, "desired_goal": arm})
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, NDArray[np.float32]], dict[str, Any]]:  # type: ignore[override]
+        obs, info = super().reset(seed=seed, options=options)
+        return self._goal_observation(obs), info
+
+    def step(
+        self, action: Any
+    ) -> tuple[dict[str, NDArray[np.float32]], float, bool, bool, dict[str, Any]]:  # type: ignore[override]
+        obs, _, terminated, truncated, info = super().step(action)
+        goal_obs = self._goal_observation(obs)
+        reward = float(self._goal_reward(goal_obs["achieved_goal"], goal_obs["desired_goal"]))
+        return goal_obs, reward, terminated, truncated, info
 
     def compute_reward(self, achieved_goal: Any, desired_goal: Any, info: Any) -> Any:
         """Vectorised over leading axes, as ``HerReplayBuffer`` calls it."""
         return self._goal_reward(achieved_goal, desired_goal)
+
+    def _goal_reward(self, achieved_goal: Any, desired_goal: Any) -> Any:
+        a = np.asarray(achieved_goal, dtype=np.float64)
+        d = np.asarray(desired_goal, dtype=np.float64)
+        e1 = np.arctan2(d[..., 1] * a[..., 0] - d[..., 0] * a[..., 1], d[..., 0] * a[..., 0] + d[..., 1] * a[..., 1])
+        e2 = np.arctan2(d[..., 3] * a[..., 2] - d[..., 2] * a[..., 3], d[..., 2] * a[..., 2] + d[..., 3] * a[..., 3])
+        dq1 = (a[..., 4] - d[..., 4]) * self.speed_scale
+        dq2 = (a[..., 5] - d[..., 5]) * self.speed_scale
+        success = success_from_errors(e1, e2, dq1, dq2, self.pos_tol, self.vel_tol)
+        return self.reward(e1, e2, dq1, dq2, 0.0, success)
+
+    def _goal_observation(self, obs: NDArray[np.float32]) -> dict[str, NDArray[np.float32]]:
+        desired = np.zeros(6, dtype=np.float32)
+        desired[:4] = obs[6:10]
+        return {"observation": obs[:6].copy(), "achieved_goal": obs[:6].copy(), "desired_goal": desired}
 
 
 class UniformBox(spaces.Box):
@@ -492,33 +491,3 @@ def _action_value(action: Any) -> float:
     if not math.isfinite(value):
         raise ValueError(f"action must be finite (nominal range [-1, 1]), got {value}")
     return value
-
-
-def _finite_vector(name: str, value: Any, sizes: tuple[int, ...]) -> NDArray[np.float64]:
-    try:
-        arr = np.asarray(value, dtype=np.float64).reshape(-1)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be numeric, got {value!r}") from exc
-    if arr.size not in sizes:
-        raise ValueError(f"{name} must have {' or '.join(map(str, sizes))} elements, got {arr.size}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite, got {arr.tolist()}")
-    return arr.copy()
-
-
-def _check_positive(name: str, value: float) -> None:
-    if (
-        isinstance(value, bool)
-        or not isinstance(value, (int, float, np.floating, np.integer))
-        or not (math.isfinite(value) and value > 0)
-    ):
-        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
-
-
-def _check_nonnegative(name: str, value: float) -> None:
-    if (
-        isinstance(value, bool)
-        or not isinstance(value, (int, float, np.floating, np.integer))
-        or not (math.isfinite(value) and value >= 0)
-    ):
-        raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")

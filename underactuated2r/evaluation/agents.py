@@ -13,6 +13,11 @@ from typing import Any
 
 import numpy as np
 
+from underactuated2r._validate import choice
+from underactuated2r.control.base import Policy
+
+__all__ = ["ALGORITHMS", "ResidualAgent", "SB3Agent", "algorithm_class"]
+
 ALGORITHMS = ("ppo", "sac", "td3", "tqc", "her", "residual")
 
 
@@ -21,9 +26,9 @@ def algorithm_class(name: str) -> type:
 
     ``her`` is SAC with a HER buffer; ``residual`` is SAC learning a correction to the expert.
     """
-    key = name.lower()
+    key = str(name).lower()
     if key not in ALGORITHMS:
-        raise ValueError(f"algo must be one of {ALGORITHMS}, got {name!r}")
+        choice("algo", name, ALGORITHMS)
     if key == "tqc":
         from sb3_contrib import TQC
 
@@ -33,8 +38,8 @@ def algorithm_class(name: str) -> type:
     return {"ppo": sb3.PPO, "sac": sb3.SAC, "td3": sb3.TD3, "her": sb3.SAC, "residual": sb3.SAC}[key]
 
 
-class SB3Agent:
-    """SB3's ``predict`` with the training-time observation normalisation applied first."""
+class SB3Agent(Policy):
+    """SB3's ``predict`` with the training-time observation normalisation applied first: a :class:`Policy`."""
 
     def __init__(self, model: Any, normalizer: Any | None = None, config: dict[str, Any] | None = None) -> None:
         self.model = model
