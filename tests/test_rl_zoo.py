@@ -8,6 +8,7 @@ checks the plumbing, not the tuning.
 
 from __future__ import annotations
 
+import importlib.util
 import math
 import os
 import subprocess
@@ -17,7 +18,10 @@ from pathlib import Path
 import pytest
 
 REASON = 'rl_zoo3 comes with the "rl" extra'
-pytest.importorskip("rl_zoo3", reason=REASON)
+# Only look rl_zoo3 up: importing it patches gymnasium's TimeLimit process-wide (it adds
+# info["TimeLimit.truncated"]), which would change every later test's env. It runs in subprocesses.
+if importlib.util.find_spec("rl_zoo3") is None:
+    pytest.skip(REASON, allow_module_level=True)
 optuna = pytest.importorskip("optuna", reason=REASON)
 
 ROOT = Path(__file__).resolve().parents[1]
