@@ -56,7 +56,7 @@ def progress(
 
 
 def progress_bar(*, enabled: bool = True, total: int | None = None, desc: str | None = None, unit: str = "it") -> Any:
-    """A bar to ``update`` by hand, or a :class:`NullBar` when not ``enabled``."""
+    """A bar to ``update`` by hand, or a ``NullBar`` when not ``enabled``."""
     if not enabled:
         return NullBar()
     return tqdm(total=total, desc=desc, unit=unit, file=sys.stderr, dynamic_ncols=True)

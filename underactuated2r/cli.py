@@ -6,7 +6,7 @@ Subcommands (``underactuated2r <command> --help`` for each):
   printing convergence time and final error.
 * ``rollout``: one episode of a policy (``expert``, ``paper`` or an SB3 agent) on one
   task; prints the shared metrics and optionally writes the trajectory CSV
-  (:mod:`underactuated2r.data.trajectory`).
+  (``underactuated2r.data.trajectory``).
 * ``plot``: the paper's Figs. 2–5 layout (errors, speeds, accelerations, torque) from a
   trajectory CSV.
 * ``video``: an MP4 or GIF of one episode from the ``rgb_array`` renderer.
@@ -107,7 +107,7 @@ def _vector2(text: str) -> tuple[float, float]:
 
 
 def _integer_at_least(low: int) -> Callable[[str], int]:
-    """An argparse ``type``: an integer ``>= low``, checked by :func:`underactuated2r._validate.integer`."""
+    """An argparse ``type``: an integer ``>= low``, checked by ``underactuated2r._validate.integer``."""
 
     def parse(text: str) -> int:
         try:

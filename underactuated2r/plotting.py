@@ -2,10 +2,10 @@
 
 This is the one place where the figure is drawn: ``benchmarks/expert.py``,
 ``benchmarks/paper_scheme.py`` and ``underactuated2r plot`` all call
-:func:`plot_trajectory`. matplotlib is an optional dependency (the ``plot`` extra) and
+``plot_trajectory``. matplotlib is an optional dependency (the ``plot`` extra) and
 is imported only when a figure is drawn.
 
-The figure is built on :class:`matplotlib.figure.Figure` directly, not through
+The figure is built on ``matplotlib.figure.Figure`` directly, not through
 ``pyplot``, so drawing one neither switches the caller's backend nor needs a display.
 """
 
@@ -90,7 +90,7 @@ def trajectory_figure(
         panels: any of ``"error"``, ``"speed"``, ``"acceleration"``, ``"torque"``, in
             order; Fig. 5 is ``("speed", "acceleration")``.
         accelerations: recorded ``(T+1, 2)`` accelerations; default: finite differences
-            of the speeds (:func:`finite_difference_accelerations`).
+            of the speeds (``finite_difference_accelerations``).
     """
     Figure = _require_matplotlib()
     t = np.asarray(times, dtype=np.float64)
@@ -161,7 +161,7 @@ def plot_trajectory(
     accelerations: ArrayLike | None = None,
     dpi: int = 110,
 ) -> Path:
-    """Draw :func:`trajectory_figure` and save it to ``path`` (format from the suffix: .png, .pdf, .svg)."""
+    """Draw ``trajectory_figure`` and save it to ``path`` (format from the suffix: .png, .pdf, .svg)."""
     fig = trajectory_figure(
         times, states, torques, target, title=title, window=window, panels=panels, accelerations=accelerations
     )

@@ -105,5 +105,5 @@ class BracketCache:
 
 
 def bracket_of_word(word: BracketWord, fields: Sequence[sp.Matrix], coordinates: Sequence[sp.Symbol]) -> sp.Matrix:
-    """The vector field of one word (no memoisation across calls; use :class:`BracketCache` for many)."""
+    """The vector field of one word (no memoisation across calls; use ``BracketCache`` for many)."""
     return BracketCache(fields, coordinates)(word)

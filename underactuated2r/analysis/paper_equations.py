@@ -1,6 +1,6 @@
 """Section 5 re-derived with sympy: Eqs. (33)-(44), the Appendix, and why (37) contradicts (40).
 
-Independent of :mod:`underactuated2r.control.paper_scheme` (which uses rational arithmetic
+Independent of ``underactuated2r.control.paper_scheme`` (which uses rational arithmetic
 without sympy); the tests check that both derivations agree.
 """
 

@@ -1,8 +1,8 @@
 """Section 3 of the seed paper, each property computed by a function.
 
-Every function works from :func:`underactuated2r.analysis.symbolic.reduced_fields` (the
+Every function works from ``underactuated2r.analysis.symbolic.reduced_fields`` (the
 Lagrangian-derived ``f``, ``g``) and the generic bracket routine of
-:mod:`underactuated2r.analysis.lie`. Numeric integrations call :mod:`underactuated2r.model`.
+``underactuated2r.analysis.lie``. Numeric integrations call ``underactuated2r.model``.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """The arm's model derived symbolically from the Lagrangian of the two links.
 
-This is deliberately independent of :mod:`underactuated2r.model`: it starts from the link
+This is deliberately independent of ``underactuated2r.model``: it starts from the link
 kinematics, builds the kinetic energy, and lets the Euler-Lagrange equations produce
 ``M(theta2)``, ``h`` and the affine form ``dx/dt = f(x) + g(x) u`` (paper Eq. 3). Tests
 compare it with the numeric model at random points, so a slip in either shows up.
@@ -102,7 +102,7 @@ def affine_fields_from_lagrangian() -> tuple[sp.Matrix, sp.Matrix]:
 def reduced_fields() -> tuple[sp.Matrix, sp.Matrix]:
     """``f``, ``g`` of Eq. (3) written with the single parameter ``H`` (a positive symbol).
 
-    Obtained from :func:`affine_fields_from_lagrangian` by substituting
+    Obtained from ``affine_fields_from_lagrangian`` by substituting
     ``m2 l1 lc2 = H (I2 + m2 lc2^2)``; the substitution is checked to leave no physical
     symbol behind, which is the statement that the passive joint sees the arm only through H.
     """

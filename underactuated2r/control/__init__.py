@@ -1,4 +1,4 @@
-"""Controllers, all :class:`~underactuated2r.control.base.Policy` objects through :class:`Controller`."""
+"""Controllers, all ``underactuated2r.control.base.Policy`` objects through ``Controller``."""
 
 from underactuated2r.control.base import Controller, Policy, decode_observation
 from underactuated2r.control.expert import SteeringExpert

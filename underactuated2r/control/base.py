@@ -1,10 +1,10 @@
 """The one policy interface, Stable-Baselines3's ``predict`` / ``reset``, and the controller base class.
 
-:class:`Policy` is what every rollout loop and the evaluation harness drive: a trained
+``Policy`` is what every rollout loop and the evaluation harness drive: a trained
 SB3 agent, the reference expert, the paper's scheme or any wrapper of them. Every
-controller of the package derives from :class:`Controller`, a :class:`Policy` that reads
+controller of the package derives from ``Controller``, a ``Policy`` that reads
 the env's observation, decodes the raw state and target from it (see
-:func:`decode_observation`), and returns a normalised torque action in ``[-1, 1]``.
+``decode_observation``), and returns a normalised torque action in ``[-1, 1]``.
 """
 
 from __future__ import annotations
@@ -72,8 +72,8 @@ def decode_observation(
 class Controller(Policy, ABC):
     """Base class: SB3-style ``predict(obs, state, episode_start, deterministic) -> (action, state)``.
 
-    Subclasses implement :meth:`compute_torque` on the decoded state and may override
-    :meth:`reset`. The controller counts control steps itself, so it must see every step
+    Subclasses implement ``compute_torque`` on the decoded state and may override
+    ``reset``. The controller counts control steps itself, so it must see every step
     of an episode in order, starting after ``reset()`` or with ``episode_start=True``.
 
     Args:

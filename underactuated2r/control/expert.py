@@ -2,16 +2,16 @@
 
 Every cycle (Lucibello & Oriolo's iterative steering):
 
-1. **Plan** from the measured state: :class:`~underactuated2r.control.planner.CyclePlanner`
+1. **Plan** from the measured state: ``underactuated2r.control.planner.CyclePlanner``
    solves the cycle equations by shooting through the model's discrete flow (torque held
    over each control step, RK4 with 4 substeps per step by default), with the current
    estimate of ``H``. The env integrates with 8 substeps; the difference between the two
    flows is O(h^4) in the substep ``h`` and the tracking loop absorbs it.
 2. **Execute** at the control rate: computed-torque feedforward from the plan plus a
    full-state time-varying LQR along the planned trajectory
-   (:mod:`~underactuated2r.control.tracking`).
+   (``underactuated2r.control.tracking``).
 3. **Identify** ``H`` from the cycle's measured trajectory
-   (:mod:`~underactuated2r.control.identification`) for the next plan.
+   (``underactuated2r.control.identification``) for the next plan.
 
 Inside a tight tolerance and at rest the expert holds still. When no plan is found it
 brakes joint 1 to rest and tries again; it never raises in the middle of an episode.
@@ -53,8 +53,8 @@ class SteeringExpert(Controller):
         torque_limit: the env's torque limit (N m).
         period: default cycle period ``T`` (s); stretched per cycle when the torque needs it.
         eta: error contraction per cycle (29), in ``[0, 1)``. Default 0: one-cycle
-            rest-to-rest. A rest-to-rest maneuver does not shrink with the error (notes
-            §4), so contracting in several cycles costs more cycles without making any of
+            rest-to-rest. A rest-to-rest maneuver does not shrink with the error (the
+            system is not small-time locally controllable), so contracting in several cycles costs more cycles without making any of
             them smaller or safer.
         substeps: RK4 substeps per control step of the planning model (default 4, while
             the env uses 8: the plan differs from the env's flow by O(h^4), which the
@@ -62,7 +62,7 @@ class SteeringExpert(Controller):
         speed_scale: the env's observation speed scale (rad/s).
         identify: estimate ``H`` online and plan with the estimate.
         library: warm-start library: True builds/loads the default one for the model's
-            ``H``, None disables it, or pass a :class:`SolutionLibrary`.
+            ``H``, None disables it, or pass a ``SolutionLibrary``.
         planner_config: solver settings.
         tracking: TVLQR weights.
         hold_position_tolerance, hold_speed_tolerance: inside these (rad, rad/s) the

@@ -1,4 +1,4 @@
-"""A receding-horizon (MPC) baseline on the transcription of :mod:`underactuated2r.control.trajopt.transcription`.
+"""A receding-horizon (MPC) baseline on the transcription of ``underactuated2r.control.trajopt.transcription``.
 
 Every ``replan_every`` control steps the controller solves, from the measured state,
 
@@ -17,7 +17,7 @@ intervals.
 The linearisation at rest is not controllable, so a solve started from rest with a zero
 or random guess tends to stop at the local optimum that only moves joint 1. The first
 solve of an episode therefore starts from the coarse time-optimal rest-to-rest plan of
-:class:`~underactuated2r.control.trajopt.planner.TimeOptimalPlanner`, stretched onto the MPC grid;
+``underactuated2r.control.trajopt.planner.TimeOptimalPlanner``, stretched onto the MPC grid;
 its cost is reported apart from the per-step solves (``diagnostics``).
 """
 

@@ -11,7 +11,7 @@ Newton-Raphson, as in the paper, with one of two coefficient sets:
 
 * ``"printed"``: the Appendix's ``b``, ``c`` and ``p`` formulas exactly as printed;
 * ``"derived"``: the ``b``, ``c`` obtained by expanding Eqs. (34)-(38) exactly (here with
-  rational arithmetic; :mod:`underactuated2r.analysis.paper_equations` re-derives them with
+  rational arithmetic; ``underactuated2r.analysis.paper_equations`` re-derives them with
   sympy and the tests compare) and the ``p`` obtained by substituting (42) into (37)
   and (41) correctly.
 

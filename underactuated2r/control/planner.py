@@ -7,8 +7,7 @@ One cycle of period ``T`` drives joint 1 with the acceleration
 a Legendre-weighted enlargement of the paper's fifth-order input (33). The factor
 ``s (1 - s)`` keeps the paper's boundary conditions ``u(0) = u(T) = 0`` (28), so the torque
 is continuous from one cycle to the next. The paper's family also builds ``dtheta1(T) =
-dtheta1(0)`` into the polynomial, which leaves a nonzero start speed uncorrected (notes
-§6); here ``dtheta1(T) = 0`` is one of the four shooting equations instead:
+dtheta1(0)`` into the polynomial, which leaves a nonzero start speed uncorrected; here ``dtheta1(T) = 0`` is one of the four shooting equations instead:
 
     theta_i(T) = theta_id - eta e_i(0)   (contraction, Eq. 29),   dtheta_1(T) = dtheta_2(T) = 0.
 
@@ -16,7 +15,7 @@ The flow map is the planning model's discrete flow: the computed torque of the p
 acceleration is held over each control step and integrated by RK4 with
 ``PlannerConfig.substeps`` substeps per step (4 by default; the env uses 8, and the
 difference between the two flows is O(h^4) in the substep ``h``)
-(:func:`underactuated2r.model.rollout_acceleration_polynomial_zoh`), so a plan is exactly
+(``underactuated2r.model.rollout_acceleration_polynomial_zoh``), so a plan is exactly
 executable on its model at the env's control rate, and within that discretisation
 difference on the env. With ``K >= 4`` unknowns and 4
 equations the solver takes least-norm damped Gauss-Newton (Levenberg-Marquardt) steps
@@ -33,7 +32,7 @@ mirror ``theta -> -theta``), then from random multi-starts, then from intermedia
 targets.
 
 The warm-start library is built once per ``H`` and cached on disk
-(:func:`default_library`, :func:`library_cache_root`). Its cache key covers everything
+(``default_library``, ``library_cache_root``). Its cache key covers everything
 that determines it: the package version, the source of this module and of the model,
 the ``.npz`` layout and the library's own settings, so a code change never reuses a
 stale library.
@@ -82,7 +81,7 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 
-#: Version of the library's ``.npz`` layout (the arrays :meth:`SolutionLibrary.save` writes).
+#: Version of the library's ``.npz`` layout (the arrays ``SolutionLibrary.save`` writes).
 LIBRARY_SCHEMA = 1
 
 
@@ -106,7 +105,7 @@ def paper_family_coefficients(a1: float, a2: float, a3: float) -> FloatArray:
     """The paper's input polynomial, Eq. (33), as ascending monomial coefficients ``[c0..c5]`` in ``s = t / T``.
 
     ``u(0) = u(1) = 0`` and ``int_0^1 u ds = 0``. The one definition of the paper's
-    family: :mod:`underactuated2r.control.paper_scheme` plans with it, and the planner's
+    family: ``underactuated2r.control.paper_scheme`` plans with it, and the planner's
     Legendre basis contains it.
     """
     return np.array(
@@ -127,7 +126,7 @@ def with_H(params: ArmParameters, H: float) -> ArmParameters:
 
 @dataclass(frozen=True)
 class PlannerConfig:
-    """Tuning of :class:`CyclePlanner` (defaults chosen on tuning seeds < 10_000).
+    """Tuning of ``CyclePlanner`` (defaults chosen on tuning seeds < 10_000).
 
     Attributes:
         n_basis: number of Legendre terms ``K`` (>= 4: four shooting equations).
@@ -592,7 +591,7 @@ def default_library(H: float = 1.5, n_basis: int = 8, coarse_steps: int = 60) ->
     The rest-to-rest problem in normalised time depends on the arm only through ``H``, so
     one library serves every period and torque limit. The build is deterministic (seeded
     multi-starts), so the same code gives the same library on every machine; it prints one
-    line on stderr while it runs. The cache lives in :func:`library_cache_root`.
+    line on stderr while it runs. The cache lives in ``library_cache_root``.
     """
     path = library_cache_path(library_cache_key(H, n_basis, coarse_steps))
     if path.exists():
@@ -622,7 +621,7 @@ def with_inertias(params: ArmParameters, H: float, a: float, d: float) -> ArmPar
     """A model whose packed constants are ``a``, ``b = H d`` and ``d``, keeping ``m1, lc1, I1, lc2``.
 
     ``m2 l1^2 = a - I1 - m1 lc1^2 - d`` and ``m2 l1 = b / lc2`` fix ``l1`` and ``m2``, then
-    ``I2 = d - m2 lc2^2``. Falls back to :func:`with_H` when no valid arm has these constants.
+    ``I2 = d - m2 lc2^2``. Falls back to ``with_H`` when no valid arm has these constants.
     """
     b = H * d
     s = a - params.I1 - params.m1 * params.lc1**2 - d

@@ -2,8 +2,8 @@
 
 The applied action is ``clip(expert_action + residual_scale * agent_action, -1, 1)``. The
 agent sees the env's observation followed by the expert's action, so it can learn when
-to correct and by how much. :class:`ResidualExpertWrapper` is the training env;
-:class:`ResidualPolicy` is the same composition as a harness policy for evaluation.
+to correct and by how much. ``ResidualExpertWrapper`` is the training env;
+``ResidualPolicy`` is the same composition as a harness policy for evaluation.
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ def _compose(expert_action: NDArray[np.float32], residual: Any, scale: float) ->
 
 
 class ResidualExpertWrapper(gym.Wrapper):
-    """Underactuated2R-v0 where the action is a correction to :class:`SteeringExpert`'s action."""
+    """Underactuated2R-v0 where the action is a correction to ``SteeringExpert``'s action."""
 
     def __init__(self, env: gym.Env, residual_scale: float = DEFAULT_RESIDUAL_SCALE) -> None:
         super().__init__(env)
@@ -65,7 +65,7 @@ class ResidualExpertWrapper(gym.Wrapper):
 
 
 class ResidualPolicy(Policy):
-    """Expert plus a trained residual model: a :class:`Policy` for the shared harness."""
+    """Expert plus a trained residual model: a ``Policy`` for the shared harness."""
 
     def __init__(
         self,

@@ -1,6 +1,6 @@
 """Expert rollout datasets in Minari format.
 
-``create_dataset`` records episodes of a policy through :class:`minari.DataCollector`
+``create_dataset`` records episodes of a policy through ``minari.DataCollector``
 wrapped around ``gym.make("Underactuated2R-v0", ...)``, so the env spec (id, kwargs,
 time limit) is stored with the data and ``dataset.recover_environment()`` rebuilds the
 env. Datasets land where Minari keeps them: ``$MINARI_DATASETS_PATH``, or
@@ -10,12 +10,12 @@ Tasks. Episode ``i`` is reset with ``seed + i`` and no options, so its task (ini
 state and target) is drawn by the env's own seeded reset. Minari stores that seed with
 the episode, and resetting a fresh env with it gives the same task; since the env is
 deterministic, replaying the recorded actions then reproduces the recorded
-observations and rewards exactly (:func:`replay_episode`).
+observations and rewards exactly (``replay_episode``).
 
 Per-episode metadata (``dataset.storage.get_episode_metadata``): Minari's reward
 statistics plus ``seed``, ``initial_state``, ``target``, ``success``,
 ``convergence_time`` (NaN unless success), ``final_error``, ``final_speed``,
-``peak_torque``, ``effort`` and ``steps``, all from :mod:`underactuated2r.metrics`
+``peak_torque``, ``effort`` and ``steps``, all from ``underactuated2r.metrics``
 applied to the recorded ``info["state"]`` (float64, not the float32 observation).
 
 Observation noise. With ``observation_noise = sigma > 0`` the POLICY sees each
@@ -62,7 +62,7 @@ REFERENCE_RANDOM_EPISODES = 10
 
 
 class NoisyObservationPolicy(Policy):
-    """Wraps a policy so that it sees ``obs + N(0, sigma^2)``; a :class:`Policy` itself.
+    """Wraps a policy so that it sees ``obs + N(0, sigma^2)``; a ``Policy`` itself.
 
     Only the policy's input is perturbed; the env (and any recorder around it) is not.
     """
@@ -238,13 +238,13 @@ def create_dataset(
 
     Args:
         policy: ``"expert"``, ``"paper"`` or a path to an SB3 agent (see
-            :func:`underactuated2r.evaluation.policies.resolve_policy`).
+            ``underactuated2r.evaluation.policies.resolve_policy``).
         episodes: number of episodes, >= 1.
         seed: episode ``i`` is reset with ``seed + i``. Use seeds below 10 000 for
             training data; evaluation suites use seeds >= 10 000.
         env_kwargs: keyword arguments of ``gym.make`` (JSON-serialisable, since Minari
             stores them in the env spec); an SB3 agent's own env kwargs come first.
-        dataset_id: Minari id ``namespace/name-vN``; default from :func:`default_dataset_id`.
+        dataset_id: Minari id ``namespace/name-vN``; default from ``default_dataset_id``.
         observation_noise: std of the Gaussian noise the policy sees (module docstring).
         max_episode_steps: the env's time limit (default: the registered 1000).
         coefficients: ``"printed"`` or ``"derived"``, for ``policy="paper"``.

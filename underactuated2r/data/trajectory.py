@@ -83,7 +83,7 @@ def write_trajectory_csv(
 
 
 def read_trajectory_csv(path: str | Path) -> Trajectory:
-    """Read a file written by :func:`write_trajectory_csv`; ``ValueError`` naming what is wrong otherwise."""
+    """Read a file written by ``write_trajectory_csv``; ``ValueError`` naming what is wrong otherwise."""
     source = Path(path)
     if not source.is_file():
         raise ValueError(f"trajectory file not found: {source}")

@@ -6,20 +6,20 @@ safe-control-gym's disturbance suite:
 | category | how | where in ``info["perturbation"]`` |
 |---|---|---|
 | model mismatch, fixed | env kwargs (``m2=0.55``) or ``params=ArmParameters().scaled(m2=1.1)`` | — (``env.unwrapped.params``) |
-| domain randomisation | :class:`DomainRandomization`: scale factors or values drawn per episode | ``domain_randomization`` |
-| passive-joint friction | env kwargs ``b2`` (viscous) and ``coulomb2`` (Coulomb), or randomised by :class:`DomainRandomization` ``values`` | — |
-| measurement noise | :class:`ObservationNoise`: Gaussian on angles and speeds | ``observation_noise`` |
-| actuator noise | :class:`ActionNoise`: Gaussian torque noise (N m) | ``action_noise`` |
-| actuator lag | :class:`ActuatorLag`: first-order lag (time constant or responsiveness) | ``actuator_lag`` |
-| action delay | :class:`ActionDelay`: the torque commanded ``k`` control steps ago | ``action_delay`` |
-| observation delay | :class:`ObservationDelay`: the observation of ``k`` control steps ago | ``observation_delay`` |
-| disturbance | :class:`Disturbance`: a step or impulse torque on either joint | ``disturbance`` |
+| domain randomisation | ``DomainRandomization``: scale factors or values drawn per episode | ``domain_randomization`` |
+| passive-joint friction | env kwargs ``b2`` (viscous) and ``coulomb2`` (Coulomb), or randomised by ``DomainRandomization`` ``values`` | — |
+| measurement noise | ``ObservationNoise``: Gaussian on angles and speeds | ``observation_noise`` |
+| actuator noise | ``ActionNoise``: Gaussian torque noise (N m) | ``action_noise`` |
+| actuator lag | ``ActuatorLag``: first-order lag (time constant or responsiveness) | ``actuator_lag`` |
+| action delay | ``ActionDelay``: the torque commanded ``k`` control steps ago | ``action_delay`` |
+| observation delay | ``ObservationDelay``: the observation of ``k`` control steps ago | ``observation_delay`` |
+| disturbance | ``Disturbance``: a step or impulse torque on either joint | ``disturbance`` |
 
 Every stochastic wrapper draws from its own generator, seeded from the seed passed to
 ``reset`` (and its own key), so a seed fixes the perturbation, and a perturbation never
 shifts the env's own task draws: the same seed gives the same tasks with and without it.
 ``info["state"]``, ``info["error"]`` and ``info["is_success"]`` stay the true plant's, so
-scores measure the plant, not the corrupted measurement. :func:`apply_perturbations`
+scores measure the plant, not the corrupted measurement. ``apply_perturbations``
 stacks the wrappers in the order a real loop has them (plant, actuator, sensor).
 """
 
@@ -108,7 +108,7 @@ class DomainRandomization(_Perturbation):
         values: field -> value or ``(low, high)``, for fields whose nominal is 0, e.g.
             ``{"b2": (0.0, 0.01), "coulomb2": (0.0, 0.005)}`` (passive-joint friction).
 
-    Every corner of the ranges is checked to be a valid :class:`ArmParameters` at
+    Every corner of the ranges is checked to be a valid ``ArmParameters`` at
     construction, so a reset never fails on a draw.
 
     The drawn plant is the env's ``params``, so a controller built by ``from_env`` after
@@ -481,10 +481,10 @@ def apply_perturbations(
 ) -> gym.Env:
     """Wrap ``env`` with the perturbations asked for, in the order of a real loop; none asked for: ``env`` itself.
 
-    Innermost first: the plant (:class:`DomainRandomization`, :class:`Disturbance`), the
-    actuator (:class:`ActuatorLag`, then :class:`ActionNoise`, then the transport delay
-    :class:`ActionDelay`), the sensor (:class:`ObservationNoise`, then
-    :class:`ObservationDelay`). ``disturbance`` holds :class:`Disturbance`'s arguments.
+    Innermost first: the plant (``DomainRandomization``, ``Disturbance``), the
+    actuator (``ActuatorLag``, then ``ActionNoise``, then the transport delay
+    ``ActionDelay``), the sensor (``ObservationNoise``, then
+    ``ObservationDelay``). ``disturbance`` holds ``Disturbance``'s arguments.
     """
     if scales or values:
         env = DomainRandomization(env, scales=scales, values=values)

@@ -2,7 +2,7 @@
 
 SB3 expects same-step autoreset with the last observation of a finished episode in
 ``info["terminal_observation"]`` and ``info["TimeLimit.truncated"]`` set on time-outs;
-this adapter runs :class:`Underactuated2RVectorEnv` in Gymnasium's SAME_STEP mode and
+this adapter runs ``Underactuated2RVectorEnv`` in Gymnasium's SAME_STEP mode and
 translates its batched infos into SB3's list of dicts.
 
     from underactuated2r.envs.sb3 import make_sb3_vec_env
@@ -26,7 +26,7 @@ __all__ = ["SB3VecEnvAdapter", "make_sb3_vec_env"]
 
 
 class SB3VecEnvAdapter(VecEnv):
-    """SB3 ``VecEnv`` view of a SAME_STEP :class:`Underactuated2RVectorEnv`."""
+    """SB3 ``VecEnv`` view of a SAME_STEP ``Underactuated2RVectorEnv``."""
 
     def __init__(self, vector_env: Underactuated2RVectorEnv) -> None:
         if vector_env.autoreset_mode != AutoresetMode.SAME_STEP:

@@ -41,7 +41,7 @@ class Underactuated2REnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     manipulator": its linearisation at rest is not controllable, it is not small-time
     locally controllable, not flat and not nilpotentizable, so no smooth static feedback
     stabilises it. The dynamics are the paper's Eq. (1), integrated by RK4 with the
-    torque held over each control step (see :mod:`underactuated2r.model`).
+    torque held over each control step (see ``underactuated2r.model``).
 
     ## Action Space
 
@@ -65,7 +65,7 @@ class Underactuated2REnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     Only the observation saturates; the simulated speeds never do. The raw state is in
     ``info["state"]``.
 
-    ``Underactuated2RGoal-v0`` (:class:`Underactuated2RGoalEnv`) is the same arm with a
+    ``Underactuated2RGoal-v0`` (``Underactuated2RGoalEnv``) is the same arm with a
     ``Dict`` observation in the gymnasium-robotics convention, for ``HerReplayBuffer``.
 
     ## Rewards
@@ -104,7 +104,7 @@ class Underactuated2REnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
     ``gym.make("Underactuated2R-v0", **kwargs)`` accepts:
 
-    * every field of :class:`~underactuated2r.model.ArmParameters` (``m1, m2, l1, l2,
+    * every field of ``underactuated2r.model.ArmParameters`` (``m1, m2, l1, l2,
       lc1, lc2, I1, I2, b1, b2, coulomb2, coulomb_velocity``), or a whole ``params``;
     * ``dt`` (0.01 s) control step; ``substeps`` (8) RK4 substeps per step;
     * ``torque_limit`` (5.0 N m);
@@ -121,8 +121,8 @@ class Underactuated2REnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     Off by default. Model mismatch and passive-joint friction are the physical kwargs
     above (``b2``, ``coulomb2``); the rest (domain randomisation, measurement and torque
     noise, actuator lag, action and observation delay, disturbance torques on either
-    joint) are seeded wrappers in :mod:`underactuated2r.envs.perturbations`, which use
-    :meth:`set_params` and :meth:`set_external_torque`. Friction too stiff for RK4 at the
+    joint) are seeded wrappers in ``underactuated2r.envs.perturbations``, which use
+    ``set_params`` and ``set_external_torque``. Friction too stiff for RK4 at the
     chosen ``dt`` / ``substeps`` raises ``ValueError``.
 
     ## Version History
@@ -373,7 +373,7 @@ class Underactuated2RGoalEnv(Underactuated2REnv):
 
     ``observation`` and ``achieved_goal`` are ``[cos q1, sin q1, cos q2, sin q2,
     dq1 / speed_scale, dq2 / speed_scale]``; ``desired_goal`` is the target's cos/sin with
-    zero speeds (rest). The reward is :meth:`compute_reward`: the documented reward
+    zero speeds (rest). The reward is ``compute_reward``: the documented reward
     without its torque term, so that hindsight relabelling needs only the goals.
     Arguments, start, end and info are those of Underactuated2R-v0.
     """
@@ -474,7 +474,7 @@ def write_observations(
 ) -> None:  # fmt: skip
     """Batched observations ``(N, 12)`` and wrapped errors ``(N, 2)``: the same arithmetic as one env.
 
-    ``features`` ``(N, 4)`` are the targets' :func:`target_features`.
+    ``features`` ``(N, 4)`` are the targets' ``target_features``.
     """
     for i in range(states.shape[0]):
         _observation_row(states[i], targets[i], features[i], speed_scale, max_speed, obs[i], errors[i])

@@ -1,7 +1,7 @@
 """A native vector env: N arms stepped together by the batched model kernels.
 
 ``gym.make_vec("Underactuated2R-v0", num_envs=N, vectorization_mode="vector_entry_point")``
-returns :class:`Underactuated2RVectorEnv`. Env ``i`` behaves exactly like a single
+returns ``Underactuated2RVectorEnv``. Env ``i`` behaves exactly like a single
 ``gym.make("Underactuated2R-v0")`` seeded with ``seed + i`` inside a ``SyncVectorEnv``:
 same tasks, same trajectories (bit for bit), same rewards, terminations, truncations and
 infos (with Gymnasium's ``_key`` masks). Stepping is one compiled call over the batch,

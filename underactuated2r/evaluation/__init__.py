@@ -1,9 +1,9 @@
 """Evaluation of policies: the harness, named policies and trained SB3 agents.
 
-The harness (:mod:`underactuated2r.evaluation.harness`) runs any
-:class:`~underactuated2r.control.base.Policy` on a list of tasks and scores it with the
-shared metrics; :mod:`underactuated2r.evaluation.policies` turns a ``--policy`` name or
-path into one; :mod:`underactuated2r.evaluation.agents` loads trained SB3 agents (the
+The harness (``underactuated2r.evaluation.harness``) runs any
+``underactuated2r.control.base.Policy`` on a list of tasks and scores it with the
+shared metrics; ``underactuated2r.evaluation.policies`` turns a ``--policy`` name or
+path into one; ``underactuated2r.evaluation.agents`` loads trained SB3 agents (the
 ``rl`` extra, imported only when used). The task suites are re-exported for convenience.
 """
 

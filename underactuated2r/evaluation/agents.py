@@ -39,7 +39,7 @@ def algorithm_class(name: str) -> type:
 
 
 class SB3Agent(Policy):
-    """SB3's ``predict`` with the training-time observation normalisation applied first: a :class:`Policy`."""
+    """SB3's ``predict`` with the training-time observation normalisation applied first: a ``Policy``."""
 
     def __init__(self, model: Any, normalizer: Any | None = None, config: dict[str, Any] | None = None) -> None:
         self.model = model
@@ -70,7 +70,7 @@ class SB3Agent(Policy):
     def load(cls, path: str | Path, device: str = "cpu") -> SB3Agent | ResidualAgent:
         """Load from an agent folder or its ``model.zip``; a clear ``ValueError`` if it is not one.
 
-        A residual agent comes back as a :class:`ResidualAgent`, a factory ``env -> policy``
+        A residual agent comes back as a ``ResidualAgent``, a factory ``env -> policy``
         (it needs the env to build its expert), which ``evaluate_policy`` accepts as well.
         """
         import yaml

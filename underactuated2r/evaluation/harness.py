@@ -1,8 +1,8 @@
-"""The evaluation harness: runs any :class:`~underactuated2r.control.base.Policy` on tasks and scores it.
+"""The evaluation harness: runs any ``underactuated2r.control.base.Policy`` on tasks and scores it.
 
 ``evaluate_policy`` runs a policy (the expert, the paper's scheme, an SB3 agent, ...) on
-a list of :class:`~underactuated2r.tasks.Task` in ``Underactuated2R-v0`` and scores each
-episode with the shared metrics of :mod:`underactuated2r.metrics`; ``rollout`` is the
+a list of ``underactuated2r.tasks.Task`` in ``Underactuated2R-v0`` and scores each
+episode with the shared metrics of ``underactuated2r.metrics``; ``rollout`` is the
 one episode loop that it and the command line use.
 """
 
@@ -60,7 +60,7 @@ class EpisodeRecord:
 
 @dataclass
 class EvaluationResult:
-    """The records of one :func:`evaluate_policy` call, with their summary statistics."""
+    """The records of one ``evaluate_policy`` call, with their summary statistics."""
 
     records: list[EpisodeRecord]
 
@@ -136,8 +136,8 @@ def evaluate_policy(
     """Score ``policy`` on every task with the shared metrics.
 
     Args:
-        policy: a :class:`Policy` (anything with SB3's ``predict``; ``reset`` is called
-            when it has one), or a :data:`PolicyFactory` ``env -> policy``, called once
+        policy: a ``Policy`` (anything with SB3's ``predict``; ``reset`` is called
+            when it has one), or a ``PolicyFactory`` ``env -> policy``, called once
             per episode (e.g. ``SteeringExpert.from_env``).
         tasks: the suite (``paper_cases()``, ``random_suite(n, seed)``, ...).
         env_kwargs: keyword arguments of ``gym.make("Underactuated2R-v0", ...)``; the

@@ -1,7 +1,7 @@
 """Named policies: what a ``--policy`` argument (``expert``, ``paper`` or an SB3 agent path) resolves to.
 
-Every command line tool and :func:`~underactuated2r.data.datasets.create_dataset` turn
-their policy argument into a :class:`PolicySource` here: how to build the policy on an
+Every command line tool and ``underactuated2r.data.datasets.create_dataset`` turn
+their policy argument into a ``PolicySource`` here: how to build the policy on an
 env, and which env (id and kwargs) it expects.
 """
 

@@ -24,7 +24,7 @@ Dividing the passive row by ``m22`` gives the partial-feedback-linearised form
 
 Modules:
 
-- ``parameters``: :class:`ArmParameters` and ``STATE_DIM``.
+- ``parameters``: ``ArmParameters`` and ``STATE_DIM``.
 - ``dynamics``: forward and inverse dynamics, RK4 stepping, energy and momentum, the
   integration checks. Its docstring lists the array shapes each function takes.
 - ``rollouts``: the planner's polynomial rollouts and the step Jacobians for tracking.

@@ -191,7 +191,7 @@ def step_into(
     out: FloatArray,
     passive_torque: float = 0.0,
 ) -> None:
-    """Unchecked hot path of :func:`step` for one state: writes the next state into ``out``.
+    """Unchecked hot path of ``step`` for one state: writes the next state into ``out``.
 
     ``coefficients`` is ``ArmParameters.coefficients()``; ``state`` and ``out`` are
     contiguous float64 arrays of shape ``(4,)``. ``torque`` acts on joint 1 and
@@ -205,13 +205,13 @@ def step_into(
 def step_batch_into(
     coefficients: FloatArray, states: FloatArray, torques: FloatArray, dt: float, substeps: int, out: FloatArray
 ) -> None:
-    """Unchecked hot path of :func:`step` for contiguous states ``(N, 4)`` and torques ``(N,)``; the vector env calls it."""
+    """Unchecked hot path of ``step`` for contiguous states ``(N, 4)`` and torques ``(N,)``; the vector env calls it."""
     work = 4 * substeps * BLOCK_EVALUATION_NS
     _over_rows(_rk4_torque_batch, states.shape[0], work, coefficients, states, torques, dt, substeps, out)
 
 
 def simulate(params: ArmParameters, state: ArrayLike, torques: ArrayLike, dt: float, substeps: int = 8) -> FloatArray:
-    """Roll out a torque sequence with :func:`step`.
+    """Roll out a torque sequence with ``step``.
 
     ``state`` is ``(4,)`` or ``(N, 4)``; ``torques`` is ``(T,)`` (every arm gets the same
     torque) or ``(T, N)``. Returns the states ``(T + 1, 4)`` for one state, else ``(T + 1, N, 4)``.
@@ -239,9 +239,9 @@ def generalized_accelerations(params: ArmParameters, state: ArrayLike, tau1: flo
 def step_generalized(
     params: ArmParameters, state: ArrayLike, tau1: float, tau2: float, dt: float, substeps: int = 8
 ) -> FloatArray:
-    """:func:`step` for exactly one state ``(4,)`` with torque ``tau1`` on joint 1 and ``tau2`` on joint 2.
+    """``step`` for exactly one state ``(4,)`` with torque ``tau1`` on joint 1 and ``tau2`` on joint 2.
 
-    Returns the next state ``(4,)``. With ``tau2 = 0`` it equals :func:`step` bit for bit.
+    Returns the next state ``(4,)``. With ``tau2 = 0`` it equals ``step`` bit for bit.
     """
     dt, substeps = validate_integration(dt, substeps)
     x = _as_single_state(state)

@@ -4,7 +4,7 @@
   polynomial joint-1 acceleration: the planner's fast, continuous search model.
 - ``rollout_acceleration_polynomial_zoh`` executes the same plan as the env would (computed
   torque held over each control step, RK4 substeps), so a plan is exactly executable.
-- ``step_jacobians`` linearises :func:`~underactuated2r.model.dynamics.step` for tracking.
+- ``step_jacobians`` linearises ``underactuated2r.model.dynamics.step`` for tracking.
 
 States are ``(4,)`` or ``(N, 4)`` and polynomial coefficient sets ``(K,)`` or ``(N, K)``
 (ascending powers); a single state with a single coefficient set gives single results.

@@ -2,17 +2,17 @@
 
 The package's modules, one job each:
 
-- :mod:`~underactuated2r.control.trajopt.dynamics`: Eq. (1) and the env's RK4 step in
-  CasADi, checked against :mod:`underactuated2r.model`;
-- :mod:`~underactuated2r.control.trajopt.transcription`: the rest-to-rest NLP (free-time
+- ``underactuated2r.control.trajopt.dynamics``: Eq. (1) and the env's RK4 step in
+  CasADi, checked against ``underactuated2r.model``;
+- ``underactuated2r.control.trajopt.transcription``: the rest-to-rest NLP (free-time
   or minimum-effort at a fixed time) and one IPOPT solve of it;
-- :mod:`~underactuated2r.control.trajopt.planner`: :class:`TimeOptimalPlanner`, the
+- ``underactuated2r.control.trajopt.planner``: ``TimeOptimalPlanner``, the
   multi-start solve, its refinement and its rounding to whole env steps;
-- :mod:`~underactuated2r.control.trajopt.verification`: :func:`replay`, a plan executed
+- ``underactuated2r.control.trajopt.verification``: ``replay``, a plan executed
   in the env.
 
 casadi is in the ``trajopt`` extra. Importing this package does not import it; the first
-NLP that is built does, through :func:`import_casadi`.
+NLP that is built does, through ``import_casadi``.
 """
 
 from __future__ import annotations

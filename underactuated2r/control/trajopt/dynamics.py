@@ -1,11 +1,11 @@
 """Eq. (1) in CasADi: the symbolic arm dynamics and the env's RK4 step that the NLPs are built on.
 
 This is the only second copy of the physics. It is written from the same packed constants
-as the numba kernels of :mod:`underactuated2r.model`, but derived differently (Cramer's
+as the numba kernels of ``underactuated2r.model``, but derived differently (Cramer's
 rule on the mass matrix, not the model's PFL elimination), and the tests check the two
 agree to 1e-12.
 
-casadi is in the ``trajopt`` extra; :func:`import_casadi` imports it on first use, so
+casadi is in the ``trajopt`` extra; ``import_casadi`` imports it on first use, so
 importing this module does not need it.
 """
 
@@ -41,7 +41,7 @@ def import_casadi() -> Any:
 def coefficient_key(params: ArmParameters | ArrayLike) -> tuple[float, ...]:
     """The physical constants (a, b, d, b1, b2, c2, v_c) as a hashable tuple.
 
-    Takes an :class:`ArmParameters`, its packed ``coefficients()`` (which append two
+    Takes an ``ArmParameters``, its packed ``coefficients()`` (which append two
     reciprocals for the kernels) or such a tuple.
     """
     packed = params.coefficients() if isinstance(params, ArmParameters) else np.asarray(params, dtype=np.float64)
@@ -56,7 +56,7 @@ def coefficient_key(params: ArmParameters | ArrayLike) -> tuple[float, ...]:
 def casadi_accelerations(params: ArmParameters | ArrayLike, x: Any, tau: Any) -> tuple[Any, Any]:
     """``(ddq1, ddq2)`` of Eq. (1) as CasADi expressions of a state ``x`` (4) and torque ``tau``.
 
-    ``params`` is an :class:`ArmParameters` or its packed ``coefficients()``.
+    ``params`` is an ``ArmParameters`` or its packed ``coefficients()``.
 
     Written as Cramer's rule on the 2x2 mass matrix, not as the model's PFL elimination,
     so the agreement test compares two different derivations of the same equations.

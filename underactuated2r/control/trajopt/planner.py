@@ -1,12 +1,12 @@
 """The time-optimal planner: multi-start solves of the rest-to-rest NLP, refined and rounded for replay.
 
-The rest-to-rest problem (:mod:`~underactuated2r.control.trajopt.transcription`) is
-nonconvex, so :class:`TimeOptimalPlanner` solves it from several initialisations (the
+The rest-to-rest problem (``underactuated2r.control.trajopt.transcription``) is
+nonconvex, so ``TimeOptimalPlanner`` solves it from several initialisations (the
 reference expert's plan for the same task, stretched to the torque limit; a straight line;
 random torque profiles) and keeps the fastest one IPOPT reports converged. It then refines
 it with intervals of about one env step, and re-solves at ``T`` rounded up to whole env
 steps, with one interval per env step, so the torque profile replays exactly in the env
-(:func:`~underactuated2r.control.trajopt.verification.replay`). ``T*`` is the best local
+(``underactuated2r.control.trajopt.verification.replay``). ``T*`` is the best local
 optimum found, not a certified global bound.
 
 Without friction ``T*`` scales as ``1 / sqrt(torque_limit)`` (the problem is homogeneous
@@ -42,7 +42,7 @@ FloatArray = NDArray[np.float64]
 
 @dataclass(frozen=True)
 class TrajoptConfig:
-    """Settings of :class:`TimeOptimalPlanner`.
+    """Settings of ``TimeOptimalPlanner``.
 
     Attributes:
         n_intervals: intervals of the multi-start (coarse) free-time stage.
@@ -79,7 +79,7 @@ class TrajoptConfig:
 
 @dataclass
 class TimeOptimalResult:
-    """The outcome of :meth:`TimeOptimalPlanner.solve` for one task.
+    """The outcome of ``TimeOptimalPlanner.solve`` for one task.
 
     Attributes:
         free: the best free-time solution (refined when the config says so); ``T_star = free.T``.

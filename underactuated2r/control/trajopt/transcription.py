@@ -2,17 +2,17 @@
 
 The transcription uses ``N`` intervals of length ``h``, the torque held over each
 interval, and RK4 with ``substeps`` substeps per interval, the scheme of
-:func:`underactuated2r.model.step`. With a free final time ``T`` the interval is
+``underactuated2r.model.step``. With a free final time ``T`` the interval is
 ``h = T / N`` and ``T`` is a decision variable. The problem is
 
     min T     s.t.  x_{k+1} = F(x_k, tau_k, T / N),  |tau_k| <= torque_limit,
                     x_0 = (theta(0), 0, 0),  x_N = (theta_d, 0, 0),
 
 or, at a fixed ``T``, the minimum-effort problem ``min sum tau_k^2 h``, with ``F`` from
-:func:`~underactuated2r.control.trajopt.dynamics.casadi_step`.
+``underactuated2r.control.trajopt.dynamics.casadi_step``.
 
 Without friction the problem is homogeneous in time: ``tau(t / lambda) / lambda^2``
-solves it in time ``lambda T``. :func:`resample` uses this to stretch a plan onto another
+solves it in time ``lambda T``. ``resample`` uses this to stretch a plan onto another
 maneuver time.
 """
 

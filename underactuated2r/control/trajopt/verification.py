@@ -1,6 +1,6 @@
 """Verification by replay: a planned torque profile executed in ``Underactuated2R-v0``.
 
-:func:`replay` steps the env with the plan's torques, one interval per env step,
+``replay`` steps the env with the plan's torques, one interval per env step,
 optionally corrected by feedback along the plan, and scores the result with the shared
 metrics, so a plan's claimed time is checked against the env itself.
 """
