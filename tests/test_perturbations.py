@@ -282,7 +282,7 @@ def test_set_params_and_external_torque_on_the_env() -> None:
     assert env.params.m2 == 0.7 and env._coefficients[1] == pytest.approx(0.7 * 0.3 * 0.15)
     with pytest.raises(ValueError, match="params must be an ArmParameters"):
         env.set_params({"m2": 0.7})  # type: ignore[arg-type]
-    with pytest.raises(ValueError, match="joint2 must be finite"):
+    with pytest.raises(ValueError, match=r"external torque joint2 \(N m\) must be a finite number, got nan"):
         env.set_external_torque(0.0, math.nan)
     env.set_external_torque(0.0, 0.0)
     assert env._external_torque is None  # back on the default, fastest path

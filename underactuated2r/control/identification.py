@@ -21,6 +21,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.integrate import cumulative_simpson
 
+from underactuated2r._validate import positive
+
 FloatArray = NDArray[np.float64]
 
 
@@ -50,8 +52,7 @@ class HEstimator:
     """
 
     def __init__(self, nominal: float, bounds: tuple[float, float] = (0.5, 2.0), min_excitation: float = 1e-2) -> None:
-        if not (math.isfinite(nominal) and nominal > 0):
-            raise ValueError(f"nominal H must be finite and > 0, got {nominal!r}")
+        positive("nominal H", nominal)
         if not 0 < bounds[0] < 1 < bounds[1]:
             raise ValueError(f"bounds must satisfy 0 < low < 1 < high, got {bounds!r}")
         self.nominal, self.bounds, self.min_excitation = float(nominal), bounds, float(min_excitation)

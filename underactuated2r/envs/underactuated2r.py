@@ -14,7 +14,7 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 
 from underactuated2r import model
-from underactuated2r._validate import finite_array, nonnegative, positive
+from underactuated2r._validate import finite, finite_array, nonnegative, positive
 from underactuated2r.metrics import POS_TOL, VEL_TOL, success_from_errors
 from underactuated2r.model import ArmParameters
 from underactuated2r.tasks import DEFAULT_MAX_ERROR, DEFAULT_SINGULAR_MARGIN, TaskDistribution, distance_to_singular
@@ -293,11 +293,7 @@ class Underactuated2REnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         """
         values = []
         for name, value in (("joint1", joint1), ("joint2", joint2)):
-            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-                raise ValueError(f"external torque {name} must be a real number (N m), got {value!r}")
-            if not math.isfinite(value):
-                raise ValueError(f"external torque {name} must be finite (N m), got {value!r}")
-            values.append(float(value))
+            values.append(finite(f"external torque {name} (N m)", value))
         self._external_torque = None if values == [0.0, 0.0] else (values[0], values[1])
 
     @property
