@@ -34,6 +34,11 @@ import gymnasium as gym
 from underactuated2r import _progress
 from underactuated2r._validate import finite, integer
 
+__all__ = [
+    "build_parser",
+    "main",
+]
+
 
 class _ArgumentParser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # type: ignore[override]

@@ -22,6 +22,19 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+__all__ = [
+    "POS_TOL",
+    "VEL_TOL",
+    "EpisodeMetrics",
+    "convergence_time",
+    "episode_metrics",
+    "final_error",
+    "inside_tolerance",
+    "joint_errors",
+    "success_from_errors",
+    "wrap_angle",
+]
+
 POS_TOL = 0.01
 VEL_TOL = 0.05
 

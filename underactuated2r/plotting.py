@@ -21,6 +21,13 @@ from numpy.typing import ArrayLike, NDArray
 from underactuated2r._validate import finite
 from underactuated2r.metrics import joint_errors
 
+__all__ = [
+    "PANELS",
+    "finite_difference_accelerations",
+    "plot_trajectory",
+    "trajectory_figure",
+]
+
 PANELS = ("error", "speed", "acceleration", "torque")
 _PANEL_LABELS = {
     "error": "(a) position errors (rad)",

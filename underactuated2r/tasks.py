@@ -16,6 +16,18 @@ from numpy.typing import ArrayLike, NDArray
 
 from underactuated2r.metrics import wrap_angle
 
+__all__ = [
+    "DEFAULT_MAX_ERROR",
+    "DEFAULT_SINGULAR_MARGIN",
+    "EVALUATION_SEED",
+    "PAPER_TARGET",
+    "Task",
+    "TaskDistribution",
+    "distance_to_singular",
+    "paper_cases",
+    "random_suite",
+]
+
 DEFAULT_SINGULAR_MARGIN = 0.2
 DEFAULT_MAX_ERROR = 1.0
 

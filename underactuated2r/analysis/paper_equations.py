@@ -15,6 +15,20 @@ import sympy as sp
 
 from underactuated2r.control.paper_scheme import PRINTED_B_TERMS, PRINTED_C_TERMS
 
+__all__ = [
+    "MONOMIALS",
+    "CoefficientRow",
+    "Infeasibility",
+    "Section5",
+    "coefficient_table",
+    "derived_p_coefficients",
+    "infeasibility",
+    "numerical_minimum",
+    "printed_b",
+    "printed_c",
+    "section5",
+]
+
 tau, sigma = sp.symbols("tau sigma", real=True)
 a1, a2, a3 = sp.symbols("a1 a2 a3", real=True)
 e1, e2, eta1, eta2 = sp.symbols("e1 e2 eta1 eta2", real=True)

@@ -30,6 +30,46 @@ from underactuated2r.analysis.lie import (
 )
 from underactuated2r.analysis.symbolic import H_SYMBOL, STATE_SYMBOLS, reduced_fields
 
+__all__ = [
+    "EQ11_WORDS",
+    "FIELD_NAMES",
+    "AccessibilityRow",
+    "BadBracketTest",
+    "EntryComparison",
+    "Linearisation",
+    "NecessaryConditionTest",
+    "NilpotencyCheck",
+    "PairOutputAnalysis",
+    "RelativeDegree",
+    "RuledManifoldResult",
+    "ZeroDynamicsCheck",
+    "accessibility_grid",
+    "bracket_cache",
+    "bracket_value",
+    "check_eq10_by_integration",
+    "compare_eq11",
+    "distance_to_singular_set",
+    "distribution_is_involutive",
+    "eq10_theta1",
+    "equilibrium",
+    "g3_value",
+    "growth_vector",
+    "linearisation",
+    "nilpotency_check",
+    "numerical_rank",
+    "output_pair_analysis",
+    "paper_basis_rank",
+    "paper_eq11",
+    "relative_degree",
+    "ruled_manifold_check",
+    "stlc_necessary_condition",
+    "sussmann_bad_bracket_test",
+    "validate_H",
+    "validate_theta2",
+    "words_up_to",
+    "zero_dynamics_theta2_output",
+]
+
 theta1, theta2, dtheta1, dtheta2 = STATE_SYMBOLS
 FIELD_NAMES = ("f", "g")
 

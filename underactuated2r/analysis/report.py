@@ -15,6 +15,12 @@ import sympy as sp
 
 from underactuated2r.analysis import nilpotent, paper_equations, properties
 
+__all__ = [
+    "CONVENTION",
+    "format_report",
+    "main",
+]
+
 CONVENTION = "[X, Y] = (dY/dx) X - (dX/dx) Y"
 
 

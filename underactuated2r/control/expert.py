@@ -41,6 +41,10 @@ from underactuated2r.control.tracking import TrackingWeights, state_deviation, t
 from underactuated2r.metrics import POS_TOL, VEL_TOL, joint_errors
 from underactuated2r.model import ArmParameters, torque_for_acceleration
 
+__all__ = [
+    "SteeringExpert",
+]
+
 FloatArray = NDArray[np.float64]
 
 

@@ -23,6 +23,13 @@ from scipy.integrate import cumulative_simpson
 
 from underactuated2r._validate import positive
 
+__all__ = [
+    "HEstimator",
+    "InertiaEstimator",
+    "integral_regressors",
+    "momentum_regressors",
+]
+
 FloatArray = NDArray[np.float64]
 
 

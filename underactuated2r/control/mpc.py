@@ -41,6 +41,13 @@ from underactuated2r.control.trajopt.transcription import CONVERGED_STATUSES, So
 from underactuated2r.metrics import wrap_angle
 from underactuated2r.model import ArmParameters
 
+__all__ = [
+    "TERMINALS",
+    "TERMINAL_PENALTY",
+    "MPCController",
+    "MPCWeights",
+]
+
 FloatArray = NDArray[np.float64]
 TERMINALS = ("constraint", "cost")
 #: L1 weight of the terminal rest constraint: far above any running cost, so the penalty is exact.

@@ -25,6 +25,13 @@ from numpy.typing import ArrayLike, NDArray
 
 from underactuated2r.metrics import joint_errors
 
+__all__ = [
+    "TRAJECTORY_COLUMNS",
+    "Trajectory",
+    "read_trajectory_csv",
+    "write_trajectory_csv",
+]
+
 TRAJECTORY_COLUMNS = (
     "time",
     "theta1",

@@ -14,6 +14,19 @@ from numpy.typing import NDArray
 
 from underactuated2r.model import ArmParameters
 
+__all__ = [
+    "BACKGROUND",
+    "GHOST",
+    "GRID",
+    "JOINT",
+    "LINK1",
+    "LINK2",
+    "PASSIVE_JOINT",
+    "TORQUE_NEG",
+    "TORQUE_POS",
+    "ArmRenderer",
+]
+
 BACKGROUND = np.array([250, 250, 247], dtype=np.uint8)
 LINK1 = np.array([31, 78, 121], dtype=np.uint8)
 LINK2 = np.array([67, 142, 192], dtype=np.uint8)

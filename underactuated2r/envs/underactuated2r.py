@@ -19,6 +19,15 @@ from underactuated2r.metrics import POS_TOL, VEL_TOL, success_from_errors
 from underactuated2r.model import ArmParameters
 from underactuated2r.tasks import DEFAULT_MAX_ERROR, DEFAULT_SINGULAR_MARGIN, TaskDistribution, distance_to_singular
 
+__all__ = [
+    "OBSERVATION_NAMES",
+    "Underactuated2REnv",
+    "Underactuated2RGoalEnv",
+    "UniformBox",
+    "target_features",
+    "write_observations",
+]
+
 _PARAMETER_NAMES = tuple(f.name for f in dataclasses.fields(ArmParameters))
 _RESET_OPTION_KEYS = frozenset({"initial_state", "target", "allow_singular"})
 OBSERVATION_NAMES = (

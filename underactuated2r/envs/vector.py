@@ -23,6 +23,10 @@ from underactuated2r._validate import choice, integer
 from underactuated2r.envs.underactuated2r import Underactuated2REnv, target_features, write_observations
 from underactuated2r.metrics import success_from_errors
 
+__all__ = [
+    "Underactuated2RVectorEnv",
+]
+
 _AUTORESET_NAMES = {
     "next_step": AutoresetMode.NEXT_STEP,
     "nextstep": AutoresetMode.NEXT_STEP,
