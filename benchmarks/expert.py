@@ -164,8 +164,8 @@ def main() -> None:
     for rec, rec_eta in zip(paper.records, paper_eta.records, strict=True):
         m, me = rec.metrics, rec_eta.metrics
         lines.append(
-            f"| {rec.task.name} | {m.success} | {fmt(m.convergence_time)} | {fmt(m.final_error)} | "
-            f"{fmt(m.final_speed)} | {fmt(m.peak_torque)} | {len(rec.diagnostics['cycles'])} | "
+            f"| {rec.task.name} | {m.success} | {fmt(m.convergence_time, '.2f')} | {fmt(m.final_error, '.2e')} | "
+            f"{fmt(m.final_speed, '.2e')} | {fmt(m.peak_torque, '.2f')} | {len(rec.diagnostics['cycles'])} | "
             f"{fmt(me.convergence_time)} | {fmt(me.final_error)} |"
         )
     lines += [
@@ -186,7 +186,7 @@ def main() -> None:
         f"- cycles planned: {solve.size}; solver success per cycle: {solved.mean():.3f} "
         f"(of which via an intermediate target: {via.mean():.3f})",
         f"- planning time: median {np.median(solve):.1f} ms, p95 {np.percentile(solve, 95):.1f} ms, "
-        f"max {np.max(solve):.1f} ms (one process; batch kernels split over up to {model.worker_threads()} threads; see the machine record above)",
+        f"max {np.max(solve):.1f} ms (one process; batch kernels split over up to {model.worker_threads()} threads; see the machine record below)",
         f"- control steps with the torque clipped: {clipped}",
         "",
         "Convergence time is the shared metric: the first time after which the state stays inside "

@@ -106,3 +106,13 @@ def test_every_headline_number_is_in_the_results_file_its_row_names() -> None:
                 assert cell in source, f"{cell!r} does not occur in {files[0]}"
                 checked += 1
     assert checked >= 2 * len(rows), "the headline table has too few numbers to check"
+
+
+def test_the_headline_table_is_the_one_generated_from_the_results_files() -> None:
+    pytest.importorskip("yaml", reason='benchmarks/headline.py reads the comparison through baselines/compare.py ("rl" extra)')
+    import sys
+
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import headline  # benchmarks/headline.py
+
+    assert headline.with_table(README, headline.table()) == README, "run python benchmarks/headline.py"
