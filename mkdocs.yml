@@ -49,6 +49,7 @@ markdown_extensions:
 nav:
   - Home: index.md
   - Environment: environment.md
+  - Cycle-level env: cycle-env.md
   - Model and integrator: model.md
   - Expert: expert.md
   - Paper reproduction: paper-reproduction.md

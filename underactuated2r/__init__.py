@@ -1,6 +1,7 @@
 """underactuated2r: the horizontal planar 2R arm with a passive second joint.
 
-``import underactuated2r`` registers ``Underactuated2R-v0`` with Gymnasium.
+``import underactuated2r`` registers ``Underactuated2R-v0``, ``Underactuated2RGoal-v0`` and
+``Underactuated2RCycle-v0`` with Gymnasium.
 """
 
 from gymnasium.envs.registration import register, registry
@@ -40,7 +41,19 @@ if GOAL_ENV_ID not in registry:
         max_episode_steps=MAX_EPISODE_STEPS,
     )
 
+CYCLE_ENV_ID = "Underactuated2RCycle-v0"
+#: One decision per cycle: 10 cycles, 10 s at the default period of 1 s, like MAX_EPISODE_STEPS.
+CYCLE_MAX_EPISODE_STEPS = 10
+if CYCLE_ENV_ID not in registry:
+    register(
+        id=CYCLE_ENV_ID,
+        entry_point="underactuated2r.envs.cycle:Underactuated2RCycleEnv",
+        max_episode_steps=CYCLE_MAX_EPISODE_STEPS,
+    )
+
 __all__ = [
+    "CYCLE_ENV_ID",
+    "CYCLE_MAX_EPISODE_STEPS",
     "ENV_ID",
     "GOAL_ENV_ID",
     "MAX_EPISODE_STEPS",

@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from underactuated2r._validate import positive
+from underactuated2r.envs.underactuated2r import decode_observation
 
 __all__ = ["OBSERVATION_DIM", "Controller", "Policy", "decode_observation"]
 
@@ -45,28 +46,6 @@ class Policy(Protocol):
     def reset(self) -> None:
         """Forget the episode: the next ``predict`` starts a new one."""
         ...
-
-
-def decode_observation(
-    observation: ArrayLike, speed_scale: float = 10.0
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Recover ``state = [theta1, theta2, dtheta1, dtheta2]`` and ``target = [theta1d, theta2d]``.
-
-    Angles come back in ``(-pi, pi]``; the layout is the env's (``OBSERVATION_NAMES``).
-    """
-    obs = np.asarray(observation, dtype=np.float64)
-    if obs.shape != (OBSERVATION_DIM,):
-        raise ValueError(f"observation must have shape ({OBSERVATION_DIM},), got {obs.shape}")
-    state = np.array(
-        [
-            math.atan2(obs[1], obs[0]),
-            math.atan2(obs[3], obs[2]),
-            obs[4] * speed_scale,
-            obs[5] * speed_scale,
-        ]
-    )
-    target = np.array([math.atan2(obs[7], obs[6]), math.atan2(obs[9], obs[8])])
-    return state, target
 
 
 class Controller(Policy, ABC):

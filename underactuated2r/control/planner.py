@@ -49,7 +49,6 @@ from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
-from numpy.polynomial import legendre, polynomial
 from numpy.typing import NDArray
 
 import underactuated2r
@@ -58,6 +57,7 @@ from underactuated2r._progress import notice
 from underactuated2r._validate import finite, integer, positive
 from underactuated2r.metrics import wrap_angle
 from underactuated2r.model import ArmParameters, integrate_acceleration_polynomial, rollout_acceleration_polynomial_zoh
+from underactuated2r.model.rollouts import basis_matrix
 
 __all__ = [
     "LIBRARY_SCHEMA",
@@ -83,22 +83,6 @@ FloatArray = NDArray[np.float64]
 
 #: Version of the library's ``.npz`` layout (the arrays ``SolutionLibrary.save`` writes).
 LIBRARY_SCHEMA = 1
-
-
-@lru_cache(maxsize=8)
-def basis_matrix(n_basis: int) -> FloatArray:
-    """Row ``k``: ascending monomial coefficients in ``s`` of ``s (1 - s) P_k(2 s - 1)``, shape ``(K, K + 2)``."""
-    integer("n_basis", n_basis, low=1)
-    rows = np.zeros((n_basis, n_basis + 2))
-    for k in range(n_basis):
-        in_x = legendre.leg2poly(np.eye(n_basis)[k, : k + 1])
-        in_s = np.zeros(1)
-        for j, c in enumerate(in_x):
-            in_s = polynomial.polyadd(in_s, c * polynomial.polypow([-1.0, 2.0], j))
-        in_s = polynomial.polymul(in_s, [0.0, 1.0, -1.0])
-        rows[k, : in_s.size] = in_s
-    rows.setflags(write=False)
-    return rows
 
 
 def paper_family_coefficients(a1: float, a2: float, a3: float) -> FloatArray:

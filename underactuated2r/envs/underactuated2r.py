@@ -11,7 +11,7 @@ import gymnasium as gym
 import numba
 import numpy as np
 from gymnasium import spaces
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from underactuated2r import model
 from underactuated2r._validate import finite, finite_array, nonnegative, positive
@@ -24,6 +24,7 @@ __all__ = [
     "Underactuated2REnv",
     "Underactuated2RGoalEnv",
     "UniformBox",
+    "decode_observation",
     "target_features",
     "write_observations",
 ]
@@ -446,6 +447,29 @@ def target_features(target: NDArray[np.float64]) -> NDArray[np.float32]:
     """Observation entries 6-9, ``cos t1, sin t1, cos t2, sin t2``: fixed for an episode, so set at reset."""
     t1, t2 = float(target[0]), float(target[1])
     return np.array([math.cos(t1), math.sin(t1), math.cos(t2), math.sin(t2)], dtype=np.float32)
+
+
+def decode_observation(
+    observation: ArrayLike, speed_scale: float = 10.0
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Recover ``state = [theta1, theta2, dtheta1, dtheta2]`` and ``target = [theta1d, theta2d]``.
+
+    The inverse of the observation layout (``OBSERVATION_NAMES``), up to its float32
+    rounding and speed saturation; angles come back in ``(-pi, pi]``.
+    """
+    obs = np.asarray(observation, dtype=np.float64)
+    if obs.shape != (len(OBSERVATION_NAMES),):
+        raise ValueError(f"observation must have shape ({len(OBSERVATION_NAMES)},), got {obs.shape}")
+    state = np.array(
+        [
+            math.atan2(obs[1], obs[0]),
+            math.atan2(obs[3], obs[2]),
+            obs[4] * speed_scale,
+            obs[5] * speed_scale,
+        ]
+    )
+    target = np.array([math.atan2(obs[7], obs[6]), math.atan2(obs[9], obs[8])])
+    return state, target
 
 
 @numba.njit(cache=True, inline="always")

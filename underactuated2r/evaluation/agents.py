@@ -3,6 +3,12 @@
 A saved agent is a folder with ``model.zip``, optional ``vecnormalize.pkl`` (the
 observation statistics of ``VecNormalize``) and ``config.yml`` (algorithm, env id and
 env kwargs, training budget), as written by ``baselines/train.py``.
+
+``config.yml`` may record ``level: cycle``: the agent was trained on
+``Underactuated2RCycle-v0`` (its ``env_kwargs`` are that env's, ``period`` and
+``n_basis`` included) and loads as a ``CycleAgent``, which runs on
+``Underactuated2R-v0`` through ``underactuated2r.envs.cycle.CyclePolicy``. Without the
+key, or with ``level: torque``, it is a torque-level agent.
 """
 
 from __future__ import annotations
@@ -13,12 +19,16 @@ from typing import Any
 
 import numpy as np
 
+from underactuated2r import ENV_ID
 from underactuated2r._validate import choice
 from underactuated2r.control.base import Policy
+from underactuated2r.envs.cycle import CyclePolicy, split_cycle_kwargs
 
-__all__ = ["ALGORITHMS", "ResidualAgent", "SB3Agent", "algorithm_class"]
+__all__ = ["ALGORITHMS", "LEVELS", "CycleAgent", "ResidualAgent", "SB3Agent", "algorithm_class"]
 
 ALGORITHMS = ("ppo", "sac", "td3", "tqc", "her", "residual")
+#: What one action of the agent decides: one control step's torque, or one steering cycle.
+LEVELS = ("torque", "cycle")
 
 
 def algorithm_class(name: str) -> type:
@@ -67,11 +77,12 @@ class SB3Agent(Policy):
         return dict(self.config.get("env_kwargs") or {})
 
     @classmethod
-    def load(cls, path: str | Path, device: str = "cpu") -> SB3Agent | ResidualAgent:
+    def load(cls, path: str | Path, device: str = "cpu") -> SB3Agent | ResidualAgent | CycleAgent:
         """Load from an agent folder or its ``model.zip``; a clear ``ValueError`` if it is not one.
 
         A residual agent comes back as a ``ResidualAgent``, a factory ``env -> policy``
         (it needs the env to build its expert), which ``evaluate_policy`` accepts as well.
+        A cycle-level agent (``level: cycle``) comes back as a ``CycleAgent``.
         """
         import yaml
 
@@ -83,6 +94,9 @@ class SB3Agent(Policy):
         config_path = folder / "config.yml"
         config = yaml.safe_load(config_path.read_text()) if config_path.is_file() else {}
         algo = str(config.get("algo", "ppo"))
+        level = choice("level", str(config.get("level", "torque")), LEVELS)
+        if level == "cycle" and algo in ("her", "residual"):
+            raise ValueError(f"level: cycle needs a plain SB3 algorithm, not {algo!r} ({config_path})")
         env = None
         if algo == "her":  # a HER buffer cannot be rebuilt without an env that has compute_reward
             from stable_baselines3.common.env_util import make_vec_env
@@ -97,7 +111,49 @@ class SB3Agent(Policy):
             normalizer.training = False
         if algo == "residual":
             return ResidualAgent(model, normalizer, config)
+        if level == "cycle":
+            return CycleAgent(model, normalizer, config)
         return cls(model, normalizer, config)
+
+
+class CycleAgent(SB3Agent):
+    """A trained cycle-level agent as a policy of ``Underactuated2R-v0``: one torque per ``predict``.
+
+    The model decides a cycle's coefficients from the cycle-start observation (after the
+    training-time normalisation); ``CyclePolicy`` executes them with the cycle env's own
+    execution code, built from ``config["env_kwargs"]``. ``env_id`` and ``env_kwargs``
+    name the torque-level env to run it on: ``Underactuated2R-v0`` with the plant's
+    arguments (the cycle env's without ``period``, ``n_basis``, ...).
+    """
+
+    def __init__(self, model: Any, normalizer: Any | None = None, config: dict[str, Any] | None = None) -> None:
+        super().__init__(model, normalizer, config)
+        self.cycle_policy = CyclePolicy.from_env_kwargs(SB3Agent(model, normalizer, config), self.cycle_env_kwargs)
+        self.diagnostics = self.cycle_policy.diagnostics
+
+    def reset(self) -> None:
+        self.cycle_policy.reset()
+        self.diagnostics = self.cycle_policy.diagnostics
+
+    def predict(
+        self, observation: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True
+    ) -> tuple[np.ndarray, Any]:
+        action, phase = self.cycle_policy.predict(observation, state, episode_start, deterministic)
+        self.diagnostics = self.cycle_policy.diagnostics
+        return action, phase
+
+    @property
+    def cycle_env_kwargs(self) -> dict[str, Any]:
+        """The ``gym.make("Underactuated2RCycle-v0", ...)`` arguments the agent was trained with."""
+        return dict(self.config.get("env_kwargs") or {})
+
+    @property
+    def env_id(self) -> str:
+        return ENV_ID
+
+    @property
+    def env_kwargs(self) -> dict[str, Any]:
+        return split_cycle_kwargs(self.cycle_env_kwargs)[1]
 
 
 class ResidualAgent(SB3Agent):

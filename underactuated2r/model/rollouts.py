@@ -5,6 +5,11 @@
 - ``rollout_acceleration_polynomial_zoh`` executes the same plan as the env would (computed
   torque held over each control step, RK4 substeps), so a plan is exactly executable.
 - ``step_jacobians`` linearises ``underactuated2r.model.dynamics.step`` for tracking.
+- ``basis_matrix`` is the steering input class of one cycle, ``s (1 - s) P_k(2 s - 1)``
+  in monomials: the expert's planner and the cycle-level env both build their
+  polynomials from it. It lives here, below both, because the env layer may not import
+  the control layer, and because the planner's warm-start cache key hashes the model
+  package, so a change of the basis invalidates cached libraries.
 
 States are ``(4,)`` or ``(N, 4)`` and polynomial coefficient sets ``(K,)`` or ``(N, K)``
 (ascending powers); a single state with a single coefficient set gives single results.
@@ -12,7 +17,10 @@ States are ``(4,)`` or ``(N, 4)`` and polynomial coefficient sets ``(K,)`` or ``
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
+from numpy.polynomial import legendre, polynomial
 from numpy.typing import ArrayLike
 
 from underactuated2r import _validate
@@ -21,7 +29,23 @@ from underactuated2r.model._parallel import BLOCK_EVALUATION_NS, SCALAR_EVALUATI
 from underactuated2r.model.dynamics import _as_inputs, _as_states, validate_integration
 from underactuated2r.model.parameters import STATE_DIM, ArmParameters, FloatArray
 
-__all__ = ["integrate_acceleration_polynomial", "rollout_acceleration_polynomial_zoh", "step_jacobians"]
+__all__ = ["basis_matrix", "integrate_acceleration_polynomial", "rollout_acceleration_polynomial_zoh", "step_jacobians"]
+
+
+@lru_cache(maxsize=8)
+def basis_matrix(n_basis: int) -> FloatArray:
+    """Row ``k``: ascending monomial coefficients in ``s`` of ``s (1 - s) P_k(2 s - 1)``, shape ``(K, K + 2)``."""
+    _validate.integer("n_basis", n_basis, low=1)
+    rows = np.zeros((n_basis, n_basis + 2))
+    for k in range(n_basis):
+        in_x = legendre.leg2poly(np.eye(n_basis)[k, : k + 1])
+        in_s = np.zeros(1)
+        for j, c in enumerate(in_x):
+            in_s = polynomial.polyadd(in_s, c * polynomial.polypow([-1.0, 2.0], j))
+        in_s = polynomial.polymul(in_s, [0.0, 1.0, -1.0])
+        rows[k, : in_s.size] = in_s
+    rows.setflags(write=False)
+    return rows
 
 
 def _states_and_coefficients(state: ArrayLike, coefficients: ArrayLike) -> tuple[FloatArray, FloatArray, bool]:
