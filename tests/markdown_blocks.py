@@ -129,3 +129,21 @@ def output_mismatches(printed: str, expected: list[str]) -> list[str]:
             if not _agrees(shown, value):
                 problems.append(f"printed {value} where the block shows {shown} (in {got!r})")
     return problems
+
+
+def unknown_commands(blocks: list[Block], root: Path) -> list[str]:
+    """What the shell blocks name that does not exist: CLI subcommands, benchmark names, script paths.
+
+    Empty when every ``underactuated2r <command>``, ``underactuated2r benchmark <name>`` and
+    ``python <script>.py`` in the blocks is real. The blocks must name at least one command.
+    """
+    from underactuated2r.cli import benchmark_scripts, build_parser
+
+    choices = set(build_parser()._subparsers._group_actions[0].choices)  # type: ignore[union-attr]
+    code = "\n".join(block.code for block in blocks)
+    used = set(re.findall(r"underactuated2r (\w+)", code))
+    unknown = [f"no commands in {len(blocks)} blocks"] if not used else []
+    unknown += [f"subcommand {name}" for name in sorted(used - choices)]
+    unknown += [f"benchmark {n}" for n in re.findall(r"underactuated2r benchmark (\w+)", code) if n not in benchmark_scripts()]
+    unknown += [f"script {s}" for s in re.findall(r"python (\S+\.py)", code) if not (root / s).is_file()]
+    return unknown

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import importlib.util
 import os
-import re
 import subprocess
 import sys
 import time
@@ -19,7 +18,16 @@ from pathlib import Path
 
 import pytest
 
-from markdown_blocks import Block, expected_lines, fenced_blocks, missing_extra, output_mismatches, run_block, warm_up
+from markdown_blocks import (
+    Block,
+    expected_lines,
+    fenced_blocks,
+    missing_extra,
+    output_mismatches,
+    run_block,
+    unknown_commands,
+    warm_up,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
@@ -80,16 +88,7 @@ def test_python_block_runs_and_prints_what_it_shows(
 
 
 def test_bash_blocks_use_real_subcommands_and_scripts() -> None:
-    from underactuated2r.cli import benchmark_scripts, build_parser
-
-    choices = set(build_parser()._subparsers._group_actions[0].choices)  # type: ignore[union-attr]
-    code = "\n".join(block.code for block in BASH_BLOCKS)
-    used = set(re.findall(r"underactuated2r (\w+)", code))
-    assert used and used <= choices, used - choices
-    for name in re.findall(r"underactuated2r benchmark (\w+)", code):
-        assert name in benchmark_scripts()
-    for script in re.findall(r"python (\S+\.py)", code):
-        assert (ROOT / script).is_file(), script
+    assert unknown_commands(BASH_BLOCKS, ROOT) == []
 
 
 def test_every_page_is_in_the_nav() -> None:

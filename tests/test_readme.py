@@ -15,7 +15,15 @@ from pathlib import Path
 
 import pytest
 
-from markdown_blocks import expected_lines, fenced_blocks, missing_extra, output_mismatches, run_block, warm_up
+from markdown_blocks import (
+    expected_lines,
+    fenced_blocks,
+    missing_extra,
+    output_mismatches,
+    run_block,
+    unknown_commands,
+    warm_up,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 README_PATH = ROOT / "README.md"
@@ -64,16 +72,7 @@ def test_the_two_commands() -> None:
 
 
 def test_bash_blocks_use_real_subcommands_and_scripts() -> None:
-    from underactuated2r.cli import benchmark_scripts, build_parser
-
-    choices = set(build_parser()._subparsers._group_actions[0].choices)  # type: ignore[union-attr]
-    code = "\n".join(block.code for block in BASH_BLOCKS)
-    used = set(re.findall(r"underactuated2r (\w+)", code))
-    assert used and used <= choices, used - choices
-    for name in re.findall(r"underactuated2r benchmark (\w+)", code):
-        assert name in benchmark_scripts()
-    for script in re.findall(r"python (\S+\.py)", code):
-        assert (ROOT / script).is_file(), script
+    assert unknown_commands(BASH_BLOCKS, ROOT) == []
 
 
 def test_relative_links_resolve() -> None:
