@@ -6,9 +6,25 @@
 Every policy runs through ``underactuated2r.evaluation.evaluate_policy`` on identical
 suites: the paper's three cases and ``random_suite(100, seed=10_000)``, whose seeds are
 disjoint from training (training evaluates on ``random_suite(., seed=1000)``). Same
-horizon (10 s) and tolerance (0.01 rad, 0.05 rad/s) for all. Writes
-``benchmarks/results/comparison.{md,csv}``, ``learning_curves.png`` and
-``comparison_overlay.png``.
+horizon (10 s) and env (tolerance 0.01 rad, 0.05 rad/s) for all. Every agent folder
+``baselines/models/<algo>/seed<k>/`` that ``SB3Agent.load`` loads is a row, cycle-level
+agents included; the folder's parent names the row.
+
+From the same episodes, each (policy, suite) row reports:
+
+* success and median convergence time at the tolerances of ``TOLERANCES``, from the
+  shared metrics (``inside_tolerance``, ``convergence_time``);
+* the interquartile mean (IQM) of the final error, and of success at 0.1 and 0.01 rad,
+  over all (seed, episode) pairs, with 95 % stratified bootstrap intervals from
+  ``rliable`` (see ``iqm_with_intervals``);
+* the training budget from each agent's ``config.yml``: env steps, wall time and CPU time
+  ("not recorded" for folders trained before CPU time was recorded);
+* the number of seeds, flagged when below ``MIN_SEEDS``.
+
+Writes ``benchmarks/results/comparison.{md,csv,json}`` (the JSON keeps every episode's
+final error and tolerance outcomes per policy and seed, so the intervals can be
+recomputed), ``learning_curves.png`` (development-suite success and final error
+against env steps and against training wall time) and ``comparison_overlay.png``.
 """
 
 from __future__ import annotations
@@ -29,10 +45,35 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from underactuated2r.evaluation import EVALUATION_SEED, EvaluationResult, evaluate_policy, paper_cases, random_suite  # noqa: E402
 from underactuated2r.evaluation.agents import SB3Agent  # noqa: E402
+from underactuated2r.metrics import convergence_time, inside_tolerance  # noqa: E402
+from underactuated2r.tasks import Task  # noqa: E402
 
 from common import RESULTS, write_results  # noqa: E402  (benchmarks/common.py)
 
 MODELS = ROOT / "baselines" / "models"
+#: (position rad, speed rad/s) tolerances, loosest first: RealAIGym's robustness benchmark's, then tighter to the env's.
+TOLERANCES: tuple[tuple[float, float], ...] = ((0.35, 1.0), (0.1, 0.2), (0.05, 0.1), (0.01, 0.05))
+#: Position tolerances whose success gets an IQM with a bootstrap interval.
+IQM_SUCCESS_TOLERANCES = (0.1, 0.01)
+#: Fewer training seeds than this and a row is flagged.
+MIN_SEEDS = 5
+BOOTSTRAP_REPS = 2000
+#: Resamples of a ``--quick`` smoke run, whose one-episode suites have degenerate intervals anyway.
+QUICK_BOOTSTRAP_REPS = 200
+BOOTSTRAP_SEED = 0
+CONFIDENCE = 0.95
+#: The learned-policy target on the random suite: success at (position tolerance, minimum rate).
+ACCEPTANCE = ((0.01, 0.5), (0.1, 0.8))
+
+
+def success_key(pos_tol: float) -> str:
+    return f"success_rate_{pos_tol:g}rad"
+
+
+def convergence_key(pos_tol: float) -> str:
+    return f"convergence_time_median_{pos_tol:g}rad"
+
+
 COLUMNS = (
     "policy",
     "algo",
@@ -49,8 +90,10 @@ COLUMNS = (
     "final_abs_e1_median",
     "final_abs_e2_median",
     "passive_turns_median",
+    *(key for pos, _ in TOLERANCES for key in (success_key(pos), convergence_key(pos))),
     "env_steps",
     "wall_time_s",
+    "cpu_time_s",
 )
 
 
@@ -68,6 +111,32 @@ def behaviour(result: EvaluationResult) -> dict[str, float]:
         "final_abs_e2_median": float(np.median(e2)),
         "passive_turns_median": float(np.median(turns)),
     }
+
+
+def episodes(result: EvaluationResult) -> dict[str, list[float]]:
+    """Per episode: the final error, and success and convergence time at every tolerance of ``TOLERANCES``."""
+    out: dict[str, list[float]] = {"final_error": [float(r.metrics.final_error) for r in result.records]}
+    for pos_tol, vel_tol in TOLERANCES:
+        successes, times = [], []
+        for record in result.records:
+            inside = inside_tolerance(record.states, record.task.target, pos_tol, vel_tol)
+            t_conv = convergence_time(record.times, np.atleast_1d(inside))
+            successes.append(float(not math.isnan(t_conv)))
+            times.append(t_conv)
+        out[f"success_{pos_tol:g}rad"] = successes
+        out[f"convergence_time_{pos_tol:g}rad"] = times
+    return out
+
+
+def tolerance_summary(per_episode: dict[str, list[float]]) -> dict[str, float]:
+    """Success rate and median convergence time (over successes) at every tolerance."""
+    out = {}
+    for pos_tol, _ in TOLERANCES:
+        ok = np.asarray(per_episode[f"success_{pos_tol:g}rad"], dtype=bool)
+        times = np.asarray(per_episode[f"convergence_time_{pos_tol:g}rad"])[ok]
+        out[success_key(pos_tol)] = float(ok.mean()) if ok.size else math.nan
+        out[convergence_key(pos_tol)] = float(np.median(times)) if times.size else math.nan
+    return out
 
 
 def discover_agents() -> list[tuple[str, int, Path]]:
@@ -91,6 +160,32 @@ def reference_policies() -> list[tuple[str, Callable[[Any], Any] | Any, str]]:
     return policies
 
 
+def budget_fields(budget: dict[str, Any]) -> dict[str, Any]:
+    """Env steps, wall and CPU time of a ``config.yml`` budget; ``""`` where it records none."""
+    return {key: "" if budget.get(key) is None else budget[key] for key in ("env_steps", "wall_time_s", "cpu_time_s")}
+
+
+def score(
+    name: str,
+    algo: str,
+    seed: int | str,
+    policy: Any,
+    env_id: str,
+    budget: dict[str, Any],
+    suite: str,
+    tasks: list[Task],
+    max_steps: int | None = None,
+) -> dict[str, Any]:
+    """One (policy, seed, suite) row: the harness's summary, behaviour, tolerances, budget and the episodes."""
+    result = evaluate_policy(policy, tasks, env_id=env_id, max_steps=max_steps, keep_trajectories=True)
+    per_episode = episodes(result)
+    row = {"policy": name, "algo": algo, "seed": seed, "suite": suite, **result.summary, **behaviour(result)}
+    row.update(tolerance_summary(per_episode))
+    row.update(budget_fields(budget))
+    row["episodes"] = per_episode
+    return row
+
+
 def run(quick: bool) -> list[dict[str, Any]]:
     suites = {"paper": paper_cases(), "random100": random_suite(100, seed=EVALUATION_SEED)}
     if quick:
@@ -105,10 +200,7 @@ def run(quick: bool) -> list[dict[str, Any]]:
         entries.append((f"{algo}", algo, seed, agent, agent.env_id, agent.config.get("budget", {})))
     for name, algo, seed, policy, env_id, budget in entries:
         for suite, tasks in suites.items():
-            result = evaluate_policy(policy, tasks, env_id=env_id, max_steps=max_steps, keep_trajectories=True)
-            row = {"policy": name, "algo": algo, "seed": seed, "suite": suite, **result.summary, **behaviour(result)}
-            row["env_steps"] = budget.get("env_steps", "")
-            row["wall_time_s"] = budget.get("wall_time_s", "")
+            row = score(name, algo, seed, policy, env_id, budget, suite, tasks, max_steps)
             rows.append(row)
             print(f"{name:>22} seed {seed!s:>2} {suite:>9}: success {row['success_rate']:.2f}", flush=True)
     return rows
@@ -122,15 +214,41 @@ def fmt(value: Any, spec: str) -> str:
     return format(value, spec)
 
 
-def aggregate(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Mean and std over seeds per (policy, suite)."""
-    groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
+def groups(rows: list[dict[str, Any]]) -> dict[tuple[str, str], list[dict[str, Any]]]:
+    """Rows by (policy, suite), in first-seen order."""
+    out: dict[tuple[str, str], list[dict[str, Any]]] = {}
     for row in rows:
-        groups.setdefault((row["policy"], row["suite"]), []).append(row)
+        out.setdefault((row["policy"], row["suite"]), []).append(row)
+    return out
+
+
+def recorded(members: list[dict[str, Any]], key: str) -> list[float]:
+    return [float(m[key]) for m in members if m.get(key, "") not in ("", None)]
+
+
+def budget_text(members: list[dict[str, Any]]) -> str:
+    """Mean env steps, wall time and CPU time over the seeds; says which are not recorded."""
+    steps, walls, cpus = (recorded(members, k) for k in ("env_steps", "wall_time_s", "cpu_time_s"))
+    if not (steps or walls or cpus):
+        return "—"
+
+    def partial(values: list[float]) -> str:
+        return "" if len(values) == len(members) else f" ({len(values)} of {len(members)} seeds)"
+
+    parts = [f"{int(np.mean(steps)):,} steps{partial(steps)}" if steps else "env steps not recorded"]
+    parts.append(f"{np.mean(walls) / 60:.1f} min wall{partial(walls)}" if walls else "wall time not recorded")
+    parts.append(f"{np.mean(cpus) / 60:.1f} min CPU{partial(cpus)}" if cpus else "CPU time not recorded")
+    return ", ".join(parts)
+
+
+def aggregate(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Mean and std over seeds per (policy, suite); tolerance and budget keys where the rows have them."""
     out = []
-    for (policy, suite), members in groups.items():
+    for (policy, suite), members in groups(rows).items():
         agg: dict[str, Any] = {"policy": policy, "suite": suite, "seeds": len(members)}
-        for key in ("success_rate", "convergence_time_median", "final_error_median", "final_error_max"):
+        keys = ["success_rate", "convergence_time_median", "final_error_median", "final_error_max"]
+        keys += [key for pos, _ in TOLERANCES for key in (success_key(pos), convergence_key(pos)) if key in members[0]]
+        for key in keys:
             values = np.array([float(m[key]) for m in members])
             finite = values[np.isfinite(values)]
             agg[key] = float(finite.mean()) if finite.size else math.nan
@@ -143,9 +261,10 @@ def aggregate(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
             "passive_turns_median",
         ):
             agg[key] = float(np.mean([float(m[key]) for m in members]))
-        steps = [m["env_steps"] for m in members if m["env_steps"] != ""]
-        walls = [m["wall_time_s"] for m in members if m["wall_time_s"] != ""]
-        agg["budget"] = f"{int(np.mean(steps)):,} steps, {np.mean(walls) / 60:.1f} min" if steps else "—"
+        for key in ("env_steps", "wall_time_s", "cpu_time_s"):
+            values = recorded(members, key)
+            agg[key] = float(np.mean(values)) if values else ""
+        agg["budget"] = budget_text(members)
         out.append(agg)
     return out
 
@@ -156,54 +275,233 @@ def plus_minus(agg: dict[str, Any], key: str, spec: str) -> str:
     return text if math.isnan(std) or text == "—" else f"{text} ± {format(std, spec)}"
 
 
-def markdown(rows: list[dict[str, Any]]) -> str:
+def iqm_with_intervals(
+    scores: np.ndarray, reps: int = BOOTSTRAP_REPS, seed: int = BOOTSTRAP_SEED
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """IQM of ``scores`` and its 95 % stratified bootstrap interval, by ``rliable``.
+
+    ``scores`` has shape ``(n_episodes, n_seeds)``, or ``(n_episodes, n_seeds, n_metrics)``
+    for several metrics under the same resamples. The IQM (25 % trimmed mean) pools all
+    (seed, episode) pairs; the bootstrap resamples episodes within each seed, so the
+    interval states how much the number depends on which tasks were drawn, and it exists
+    for a deterministic reference with one "seed" as well. rliable draws its resamples
+    from NumPy's global generator (it ignores its ``random_state`` argument), so each
+    metric's call starts from ``np.random.seed(seed)``: the intervals are reproducible,
+    every metric sees the same resamples, and the caller's global state is restored.
+    Returns the estimates, lower and upper bounds, each of shape ``(n_metrics,)``
+    (``(1,)`` for a 2-D ``scores``).
+    """
+    from rliable import library as rly
+    from rliable import metrics
+
+    data = np.asarray(scores, dtype=np.float64)
+    if data.ndim == 2:
+        data = data[:, :, None]
+    if data.ndim != 3 or min(data.shape) < 1:
+        raise ValueError(f"scores must have shape (n_episodes, n_seeds[, n_metrics]), got {np.shape(scores)}")
+
+    def iqm(sample: np.ndarray) -> np.ndarray:
+        return np.array([metrics.aggregate_iqm(sample)])
+
+    point, low, high = (np.empty(data.shape[-1]) for _ in range(3))
+    saved = np.random.get_state()  # noqa: NPY002  (rliable resamples from the legacy global generator)
+    try:
+        for k in range(data.shape[-1]):
+            np.random.seed(seed)  # noqa: NPY002
+            estimate, interval = rly.get_interval_estimates(
+                {"scores": data[..., k]}, iqm, reps=reps, confidence_interval_size=CONFIDENCE
+            )
+            point[k], (low[k], high[k]) = estimate["scores"][0], interval["scores"][:, 0]
+    finally:
+        np.random.set_state(saved)  # noqa: NPY002
+    return point, low, high
+
+
+def iqm_rows(rows: list[dict[str, Any]], reps: int = BOOTSTRAP_REPS) -> list[dict[str, Any]]:
+    """Per (policy, suite): IQM of the final error and of success at ``IQM_SUCCESS_TOLERANCES``, with intervals."""
+    names = ["final_error", *(f"success_{pos:g}rad" for pos in IQM_SUCCESS_TOLERANCES)]
+    out = []
+    for (policy, suite), members in groups(rows).items():
+        if not all("episodes" in m for m in members):
+            continue
+        matrix = np.stack([np.column_stack([m["episodes"][name] for m in members]) for name in names], axis=-1)
+        point, low, high = iqm_with_intervals(matrix, reps=reps)
+        entry: dict[str, Any] = {"policy": policy, "suite": suite, "seeds": len(members), "episodes": matrix.shape[0]}
+        entry["bootstrap_reps"] = reps
+        for k, name in enumerate(names):
+            entry[f"{name}_iqm"] = float(point[k])
+            entry[f"{name}_iqm_ci"] = [float(low[k]), float(high[k])]
+        out.append(entry)
+    return out
+
+
+def seeds_text(agg: dict[str, Any], references: set[str]) -> str:
+    if agg["policy"] in references:
+        return "1 (deterministic)"
+    seeds = int(agg["seeds"])
+    return f"{seeds} (fewer than {MIN_SEEDS})" if seeds < MIN_SEEDS else str(seeds)
+
+
+def acceptance_text(agg: dict[str, Any]) -> str:
+    """Whether a random-suite row meets ``ACCEPTANCE``, with the rates it has."""
+    if agg["suite"] != "random100" or success_key(ACCEPTANCE[0][0]) not in agg:
+        return "—"
+    rates = [(pos, agg[success_key(pos)], need) for pos, need in ACCEPTANCE]
+    verdict = "meets" if all(rate >= need for _, rate, need in rates) else "fails"
+    return verdict + " (" + ", ".join(f"{rate:.0%} at {pos:g} rad" for pos, rate, _ in rates) + ")"
+
+
+def markdown(rows: list[dict[str, Any]], intervals: list[dict[str, Any]] | None = None) -> str:
+    references = {str(r["policy"]) for r in rows if r["seed"] == ""}
+    aggregated = aggregate(rows)
     lines = [
         "# Expert, paper's scheme and RL agents on identical suites",
         "",
         "Suites: the paper's three cases (`paper`) and `random_suite(100, seed=10000)` (`random100`). Horizon 10 s,",
         "tolerance |e| <= 0.01 rad and |dq| <= 0.05 rad/s. Agents: mean ± std over training seeds. Convergence time",
         "is over successful episodes only; `—` means no episode succeeded.",
+        f"Rows with fewer than {MIN_SEEDS} training seeds say so in the seeds column. The budget is the mean over",
+        "seeds of each agent's `config.yml`: env steps, training wall time and CPU time (user plus system,",
+        "where the folder records it).",
         "",
         "| policy | suite | seeds | success | conv. time median (s) | final error median (rad) | final error max (rad) "
         "| peak torque (N m) | effort (N² m² s) | final abs e1 / e2 (rad) | passive-link turns | budget |",
-        "|---|---|---:|---:|---:|---:|---:|---:|---:|---|---:|---|",
+        "|---|---|---|---:|---:|---:|---:|---:|---:|---|---:|---|",
     ]
-    for agg in aggregate(rows):
+    for agg in aggregated:
         lines.append(
-            f"| {agg['policy']} | {agg['suite']} | {agg['seeds']} | {plus_minus(agg, 'success_rate', '.0%')} "
+            f"| {agg['policy']} | {agg['suite']} | {seeds_text(agg, references)} "
+            f"| {plus_minus(agg, 'success_rate', '.0%')} "
             f"| {plus_minus(agg, 'convergence_time_median', '.2f')} | {plus_minus(agg, 'final_error_median', '.2e')} | {plus_minus(agg, 'final_error_max', '.2e')} "
             f"| {fmt(agg['peak_torque_median'], '.2f')} | {fmt(agg['effort_median'], '.2f')} "
             f"| {fmt(agg['final_abs_e1_median'], '.3f')} / {fmt(agg['final_abs_e2_median'], '.3f')} "
             f"| {fmt(agg['passive_turns_median'], '.2f')} | {agg['budget']} |"
         )
+    if all(success_key(TOLERANCES[0][0]) in agg for agg in aggregated):
+        header = " | ".join(f"success, conv. time (s) at {pos:g} rad, {vel:g} rad/s" for pos, vel in TOLERANCES)
+        need = " and ".join(f"≥ {rate:.0%} at {pos:g} rad" for pos, rate in ACCEPTANCE)
+        lines += [
+            "",
+            "## Success at several tolerances",
+            "",
+            "The same episodes, scored at looser tolerances (position rad, speed rad/s): success rate and median",
+            f"convergence time over successes, mean ± std over seeds. Target for a learned policy on `random100`: {need}.",
+            "",
+            f"| policy | suite | seeds | {header} | target |",
+            "|---|---|---|" + "---:|" * len(TOLERANCES) + "---|",
+        ]
+        for agg in aggregated:
+            cells = " | ".join(
+                f"{plus_minus(agg, success_key(pos), '.0%')}, {plus_minus(agg, convergence_key(pos), '.2f')}"
+                for pos, _ in TOLERANCES
+            )
+            lines.append(
+                f"| {agg['policy']} | {agg['suite']} | {seeds_text(agg, references)} | {cells} | {acceptance_text(agg)} |"
+            )
+    if intervals:
+        successes = " | ".join(f"IQM success at {pos:g} rad [95 % CI]" for pos in IQM_SUCCESS_TOLERANCES)
+        lines += [
+            "",
+            "## Interquartile means with bootstrap intervals",
+            "",
+            "IQM (25 % trimmed mean) over all (seed, episode) pairs, with 95 % stratified bootstrap intervals",
+            f"(rliable, {intervals[0]['bootstrap_reps']} resamples of the episodes within each seed, seed {BOOTSTRAP_SEED}).",
+            "The IQM of success (0 or 1 per episode) is the success rate of the middle half of the sorted outcomes.",
+            "",
+            f"| policy | suite | seeds × episodes | IQM final error (rad) [95 % CI] | {successes} |",
+            "|---|---|---:|---:|" + "---:|" * len(IQM_SUCCESS_TOLERANCES),
+        ]
+        for entry in intervals:
+            low, high = entry["final_error_iqm_ci"]
+            cells = [f"{entry['final_error_iqm']:.2e} [{low:.2e}, {high:.2e}]"]
+            for pos in IQM_SUCCESS_TOLERANCES:
+                key = f"success_{pos:g}rad"
+                low, high = entry[f"{key}_iqm_ci"]
+                cells.append(f"{entry[f'{key}_iqm']:.0%} [{low:.0%}, {high:.0%}]")
+            lines.append(
+                f"| {entry['policy']} | {entry['suite']} | {entry['seeds']} × {entry['episodes']} | " + " | ".join(cells) + " |"
+            )
     return "\n".join(lines)
 
 
+#: A learning curve's quantities and the ``evaluations.csv`` columns that may hold them, first match wins:
+#: ``train.py`` writes the first names, the imitation trainers the second.
+CURVE_COLUMNS = {
+    "timesteps": ("timesteps", "env_steps"),
+    "success_rate": ("success_rate", "dev_success_rate"),
+    "final_error_median": ("final_error_median", "dev_final_error_median"),
+}
+
+
+def learning_curve(folder: Path) -> dict[str, np.ndarray] | None:
+    """One agent's development-suite curve: env steps, training wall time (s), success rate, median final error.
+
+    The wall time is the ``wall_time_s`` column. Curves written before that column
+    existed have only the absolute clock ``wall_time``; their elapsed time is counted
+    back from the last evaluation, which ``train.py`` writes right after training ends,
+    using the ``config.yml`` budget's ``wall_time_s`` (or, where that does not fit, from
+    the pace of the first two evaluations): an estimate to within one evaluation's
+    duration. None if the folder has no curve, or one without these columns.
+    """
+    path = folder / "evaluations.csv"
+    if not path.is_file():
+        return None
+    with path.open() as handle:
+        data = list(csv.DictReader(handle))
+    if not data:
+        return None
+    curve = {}
+    for key, names in CURVE_COLUMNS.items():
+        name = next((n for n in names if n in data[0]), None)
+        if name is None:
+            return None
+        curve[key] = np.array([float(r[name]) for r in data])
+    if all(r.get("wall_time_s") not in (None, "") for r in data):
+        curve["wall_time_s"] = np.array([float(r["wall_time_s"]) for r in data])
+    elif "wall_time" in data[0]:
+        clock = np.array([float(r["wall_time"]) for r in data])
+        config_path = folder / "config.yml"
+        config = yaml.safe_load(config_path.read_text()) if config_path.is_file() else {}
+        total = (config.get("budget") or {}).get("wall_time_s")
+        start = clock[-1] - float(total) if total is not None else math.inf
+        if start >= clock[0] and clock.size > 1:
+            # No budget, or one shorter than the curve's own span (a resumed run's pause): extrapolate
+            # back to step 0 at the pace of the first two evaluations instead.
+            steps = curve["timesteps"]
+            start = clock[0] - (clock[1] - clock[0]) * steps[0] / max(steps[1] - steps[0], 1.0)
+        curve["wall_time_s"] = np.maximum(clock - min(start, clock[0]), 0.0)
+    else:
+        return None
+    return curve
+
+
 def plot_learning_curves(path: Path) -> None:
+    """Success rate and median final error on the development suite, against env steps and against wall time."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, (ax_s, ax_e) = plt.subplots(1, 2, figsize=(11, 4))
-    for algo_dir in sorted(MODELS.glob("*")):
-        for k, curve in enumerate(sorted(algo_dir.glob("seed*/evaluations.csv"))):
-            with curve.open() as handle:
-                data = list(csv.DictReader(handle))
-            if not data:
+    fig, axes = plt.subplots(2, 2, figsize=(11, 7.5))
+    algos = sorted(p.name for p in MODELS.glob("*") if p.is_dir())
+    for algo in algos:
+        color = f"C{algos.index(algo) % 10}"
+        for k, folder in enumerate(sorted((MODELS / algo).glob("seed*"))):
+            curve = learning_curve(folder)
+            if curve is None:
                 continue
-            steps = [int(float(r["timesteps"])) for r in data]
-            label = algo_dir.name if k == 0 else None
-            color = f"C{sorted(p.name for p in MODELS.glob('*')).index(algo_dir.name)}"
-            ax_s.plot(steps, [float(r["success_rate"]) for r in data], color=color, alpha=0.8, label=label)
-            ax_e.semilogy(steps, [float(r["final_error_median"]) for r in data], color=color, alpha=0.8, label=label)
-    # Log steps: PPO's 1e6-step budget would otherwise squeeze the 5e4-1e5-step off-policy curves into a corner.
-    ax_s.set(xlabel="env steps", ylabel="success rate (dev suite)", ylim=(-0.05, 1.05), xscale="log")
-    ax_e.set(xlabel="env steps", ylabel="median final error (rad, dev suite)", xscale="log")
-    for ax in (ax_s, ax_e):
+            label = algo if k == 0 else None
+            for row, x in enumerate((curve["timesteps"], curve["wall_time_s"] / 60)):
+                axes[row, 0].plot(x, curve["success_rate"], color=color, alpha=0.8, label=label)
+                axes[row, 1].semilogy(x, curve["final_error_median"], color=color, alpha=0.8, label=label)
+    # Log x: budgets differ by orders of magnitude across algorithms (1e5 off-policy steps, 1e6+ PPO steps).
+    for row, xlabel in enumerate(("env steps", "training wall time (min)")):
+        axes[row, 0].set(xlabel=xlabel, ylabel="success rate (dev suite)", ylim=(-0.05, 1.05), xscale="log")
+        axes[row, 1].set(xlabel=xlabel, ylabel="median final error (rad, dev suite)", xscale="log")
+    for ax in axes.flat:
         ax.grid(alpha=0.3)
         if ax.get_legend_handles_labels()[0]:
-            ax.legend()
+            ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -250,7 +548,11 @@ def plot_overlay(rows: list[dict[str, Any]], path: Path) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="one task per suite, 100 steps (smoke run)")
+    parser.add_argument(
+        "--quick",
+        action="store_true",
+        help=f"one task per suite, 100 steps, {QUICK_BOOTSTRAP_REPS} bootstrap resamples (smoke run)",
+    )
     parser.add_argument("--name", default="comparison", help="result file stem under benchmarks/results/")
     args = parser.parse_args(argv)
     rows = run(args.quick)
@@ -262,11 +564,21 @@ def main(argv: list[str] | None = None) -> int:
     if not args.quick:
         plot_learning_curves(RESULTS / "learning_curves.png")
         plot_overlay(rows, RESULTS / "comparison_overlay.png")
+    reps = QUICK_BOOTSTRAP_REPS if args.quick else BOOTSTRAP_REPS
+    intervals = iqm_rows(rows, reps=reps)
     write_results(
         args.name,
-        markdown(rows),
+        markdown(rows, intervals),
         {
             "rows": rows,
+            "iqm": intervals,
+            "statistics": {
+                "tolerances": [list(pair) for pair in TOLERANCES],
+                "bootstrap_reps": reps,
+                "bootstrap_seed": BOOTSTRAP_SEED,
+                "confidence": CONFIDENCE,
+                "iqm_scores": "rows[*].episodes: one value per episode, in suite order, per policy and seed",
+            },
             "configs": {
                 f"{a}/seed{s}": yaml.safe_load((f / "config.yml").read_text()) for a, s, f in discover_agents()
             },

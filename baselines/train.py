@@ -9,7 +9,10 @@ with periodic evaluation on a development suite through the shared harness (seed
 ``VecNormalize`` statistics, and resumes from the latest checkpoint when run again with
 the same output folder. The final agent lands in ``baselines/models/<algo>/seed<k>/``:
 ``model.zip``, ``vecnormalize.pkl`` (if normalised), ``config.yml`` (hyperparameters,
-env, budget: steps and wall time) and ``evaluations.csv`` (the learning curve).
+env, budget: steps, wall time and CPU time) and ``evaluations.csv`` (the learning curve,
+with the training's elapsed wall and CPU time at each evaluation). Wall and CPU time
+add up over resumed runs; CPU time is the training process's user plus system time
+and its finished children's, so subprocess envs count too.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import os
 import pickle
 import re
 import sys
@@ -89,6 +93,53 @@ def read_hyperparameters(conf_file: Path, env_id: str) -> dict[str, Any]:
     return hp
 
 
+def cpu_seconds() -> float:
+    """User plus system CPU time of this process and of its finished children (s)."""
+    times = os.times()
+    return time.process_time() + times.children_user + times.children_system
+
+
+class TrainingClock:
+    """Elapsed wall and CPU time of one training, continued from earlier runs of the same output folder.
+
+    ``cpu_time_s`` is None when an earlier run did not record its CPU time: a partial
+    sum would understate the budget.
+    """
+
+    def __init__(self, previous_wall_s: float = 0.0, previous_cpu_s: float | None = 0.0) -> None:
+        self.previous_wall_s, self.previous_cpu_s = float(previous_wall_s), previous_cpu_s
+        self.wall_start, self.cpu_start = time.time(), cpu_seconds()
+
+    def wall_time_s(self) -> float:
+        return self.previous_wall_s + time.time() - self.wall_start
+
+    def cpu_time_s(self) -> float | None:
+        if self.previous_cpu_s is None:
+            return None
+        return float(self.previous_cpu_s) + cpu_seconds() - self.cpu_start
+
+
+def append_row(path: Path, row: dict[str, Any]) -> None:
+    """Append ``row`` to a CSV file; a file with fewer columns is rewritten with the new ones left empty."""
+    fields = list(row)
+    old_rows: list[dict[str, Any]] = []
+    if path.exists():
+        with path.open(newline="") as handle:
+            reader = csv.DictReader(handle)
+            old_rows = list(reader)
+            old_fields = list(reader.fieldnames or [])
+        fields = old_fields + [f for f in row if f not in old_fields]
+        if fields == old_fields:
+            old_rows = []
+    mode = "a" if path.exists() and not old_rows else "w"
+    with path.open(mode, newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=fields, restval="")
+        if mode == "w":
+            writer.writeheader()
+            writer.writerows(old_rows)
+        writer.writerow(row)
+
+
 def make_env(algo: str, env_id: str, n_envs: int, seed: int, env_kwargs: dict[str, Any]) -> VecEnv:
     if algo == "residual":
         from underactuated2r.control.residual import ResidualExpertWrapper
@@ -107,10 +158,18 @@ class HarnessEvalCallback(BaseCallback):
     """Every ``eval_freq`` env steps, score the agent on the development suite with the shared metrics."""
 
     def __init__(
-        self, algo: str, env_id: str, env_kwargs: dict[str, Any], eval_freq: int, n_tasks: int, log_path: Path
+        self,
+        algo: str,
+        env_id: str,
+        env_kwargs: dict[str, Any],
+        eval_freq: int,
+        n_tasks: int,
+        log_path: Path,
+        clock: TrainingClock | None = None,
     ) -> None:
         super().__init__()
         self.algo = algo
+        self.clock = clock or TrainingClock()
         self.env_id, self.env_kwargs = env_id, env_kwargs
         self.eval_freq, self.tasks = eval_freq, random_suite(n_tasks, seed=DEV_SUITE_SEED)
         self.log_path = log_path
@@ -126,13 +185,11 @@ class HarnessEvalCallback(BaseCallback):
         normalizer = self.model.get_vec_normalize_env()
         agent = (ResidualAgent if self.algo == "residual" else SB3Agent)(self.model, normalizer)
         summary = evaluate_policy(agent, self.tasks, env_kwargs=self.env_kwargs, env_id=self.env_id).summary
+        cpu = self.clock.cpu_time_s()
         row = {"timesteps": self.num_timesteps, "wall_time": time.time(), **summary}
-        new = not self.log_path.exists()
-        with self.log_path.open("a", newline="") as handle:
-            writer = csv.DictWriter(handle, fieldnames=list(row))
-            if new:
-                writer.writeheader()
-            writer.writerow(row)
+        row["wall_time_s"] = round(self.clock.wall_time_s(), 3)
+        row["cpu_time_s"] = "" if cpu is None else round(cpu, 3)
+        append_row(self.log_path, row)
         self.logger.record("eval/success_rate", summary["success_rate"])
         self.logger.record("eval/final_error_median", summary["final_error_median"])
         return summary
@@ -209,6 +266,14 @@ def main(argv: list[str] | None = None) -> int:
     else:
         (output / "evaluations.csv").unlink(missing_ok=True)
         model = algo_class(env=venv, seed=args.seed, device="cpu", verbose=0, tensorboard_log=args.tensorboard, **hp)
+    previous = (
+        yaml.safe_load((output / "config.yml").read_text()) if (output / "config.yml").is_file() and resume else {}
+    )
+    previous_budget = previous.get("budget", {})
+    clock = TrainingClock(
+        float(previous_budget.get("wall_time_s", 0.0)),
+        previous_budget.get("cpu_time_s", None if previous_budget else 0.0),
+    )
     callbacks = CallbackList(
         [
             LatestCheckpointCallback(
@@ -218,11 +283,10 @@ def main(argv: list[str] | None = None) -> int:
                 save_vecnormalize=bool(normalize),
             ),
             HarnessEvalCallback(
-                args.algo, env_id, env_kwargs, args.eval_freq, args.eval_tasks, output / "evaluations.csv"
+                args.algo, env_id, env_kwargs, args.eval_freq, args.eval_tasks, output / "evaluations.csv", clock
             ),
         ]
     )
-    start = time.time()
     remaining = max(total - model.num_timesteps, 0)
     model.learn(
         total_timesteps=remaining,
@@ -231,16 +295,15 @@ def main(argv: list[str] | None = None) -> int:
         progress_bar=not args.no_progress,
         tb_log_name=f"{args.algo}_seed{args.seed}",
     )
-    wall = time.time() - start
     final = callbacks.callbacks[1].evaluate()
+    # After the final evaluation, like the periodic ones: a resumed run's curve continues from this total.
+    wall_total, cpu_total = clock.wall_time_s(), clock.cpu_time_s()
+    wall = wall_total - clock.previous_wall_s
 
     model.save(output / "model.zip")
     if normalize:
         with (output / "vecnormalize.pkl").open("wb") as handle:
             pickle.dump(venv, handle)
-    previous = (
-        yaml.safe_load((output / "config.yml").read_text()) if (output / "config.yml").is_file() and resume else {}
-    )
     config = {
         "algo": args.algo,
         "env_id": env_id,
@@ -253,7 +316,8 @@ def main(argv: list[str] | None = None) -> int:
         "hyperparams": yaml.safe_load(conf_file.read_text())[env_id],
         "budget": {
             "env_steps": int(model.num_timesteps),
-            "wall_time_s": round(float(previous.get("budget", {}).get("wall_time_s", 0.0)) + wall, 1),
+            "wall_time_s": round(wall_total, 1),
+            "cpu_time_s": None if cpu_total is None else round(cpu_total, 1),
         },
         "final_dev_evaluation": {k: float(v) for k, v in final.items()},
         "command": "python " + " ".join(sys.argv),

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import importlib.util
+import itertools
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -92,3 +94,120 @@ def test_comparison_table_has_the_expected_columns(tmp_path: Path, monkeypatch: 
     assert {r["suite"] for r in rows} == {"paper", "random100"}
     text = (tmp_path / "results" / "table.md").read_text()
     assert "| policy | suite | seeds | success |" in text and "## Machine" in text
+
+    data = json.loads((tmp_path / "results" / "table.json").read_text())
+    loose_to_strict = [pos for pos, _ in compare.TOLERANCES]
+    assert loose_to_strict == sorted(loose_to_strict, reverse=True)
+    for row in [*data["rows"], *compare.aggregate(data["rows"])]:
+        rates = [row[compare.success_key(pos)] for pos in loose_to_strict]
+        assert all(a >= b for a, b in itertools.pairwise(rates)), (row["policy"], rates)
+    for row in data["rows"]:
+        # The strictest tolerance is the env's: the harness's own success rate.
+        assert row[compare.success_key(0.01)] == row["success_rate"]
+        assert len(row["episodes"]["final_error"]) == row["n"]
+    agent_rows = [r for r in data["rows"] if r["policy"] == "ppo"]
+    config = yaml.safe_load((models / "ppo" / "seed0" / "config.yml").read_text())
+    assert all(r["cpu_time_s"] == config["budget"]["cpu_time_s"] > 0 for r in agent_rows)
+    assert {(e["policy"], e["suite"]) for e in data["iqm"]} == {(r["policy"], r["suite"]) for r in data["rows"]}
+    for entry in data["iqm"]:
+        low, high = entry["final_error_iqm_ci"]
+        assert low <= entry["final_error_iqm"] <= high
+    compare.plot_learning_curves(tmp_path / "curves.png")
+    assert (tmp_path / "curves.png").stat().st_size > 0
+
+
+class ZeroTorque:
+    """Applies no torque: an arm at rest in the horizontal plane stays where it starts."""
+
+    def reset(self) -> None:
+        pass
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        return np.zeros(1, dtype=np.float32), state
+
+
+def test_tolerance_outcomes_of_an_arm_left_at_rest() -> None:
+    import compare  # baselines/compare.py
+
+    from underactuated2r.tasks import Task
+
+    # 0.03 rad off on both joints, at rest: inside 0.35, 0.1 and 0.05 rad from the first sample, never inside 0.01.
+    near = Task(initial_state=(0.47, 0.83, 0.0, 0.0), target=(0.5, 0.8), name="near")
+    exact = Task(initial_state=(0.5, 0.8, 0.0, 0.0), target=(0.5, 0.8), name="exact")
+    row = compare.score("zero", "zero", "", ZeroTorque(), "Underactuated2R-v0", {}, "rest", [near, exact], 20)
+    assert row["episodes"]["final_error"] == pytest.approx([0.03, 0.0], abs=1e-9)
+    for pos_tol in (0.35, 0.1, 0.05):
+        assert row["episodes"][f"success_{pos_tol:g}rad"] == [1.0, 1.0]
+        assert row["episodes"][f"convergence_time_{pos_tol:g}rad"] == [0.0, 0.0]
+        assert row[compare.success_key(pos_tol)] == 1.0
+    assert row["episodes"]["success_0.01rad"] == [0.0, 1.0]
+    assert row[compare.success_key(0.01)] == 0.5 == row["success_rate"]
+    assert row["env_steps"] == row["wall_time_s"] == row["cpu_time_s"] == ""
+
+
+def test_iqm_and_its_bootstrap_interval() -> None:
+    import compare  # baselines/compare.py
+
+    scores = np.array([[0.0, 1.0], [2.0, 3.0], [4.0, 5.0], [6.0, 100.0]])  # (episodes, seeds)
+    ordered = np.sort(scores.ravel())
+    quarter = ordered.size // 4
+    direct = ordered[quarter : ordered.size - quarter].mean()
+    point, low, high = compare.iqm_with_intervals(scores, reps=500, seed=0)
+    assert point[0] == pytest.approx(direct)
+    assert low[0] <= direct <= high[0] and low[0] < high[0]
+    again = compare.iqm_with_intervals(scores, reps=500, seed=0)
+    assert np.array_equal(again[1], low) and np.array_equal(again[2], high)
+    both = compare.iqm_with_intervals(np.stack([scores, -scores], axis=-1), reps=500, seed=0)
+    assert both[0] == pytest.approx([direct, -direct])
+    assert both[1][0] == pytest.approx(low[0]) and both[2][1] == pytest.approx(-low[0])
+    with pytest.raises(ValueError, match="scores must have shape"):
+        compare.iqm_with_intervals(np.zeros(4))
+    # The bootstrap seeds NumPy's global generator (rliable draws from it) and must hand it back untouched.
+    np.random.seed(123)  # noqa: NPY002
+    expected = np.random.random()  # noqa: NPY002
+    np.random.seed(123)  # noqa: NPY002
+    compare.iqm_with_intervals(scores, reps=50)
+    assert np.random.random() == expected  # noqa: NPY002
+
+
+def test_training_records_cpu_time_and_adds_it_up_over_resumes(tmp_path: Path) -> None:
+    import csv
+
+    argv = ["--algo", "sac", "--timesteps", "200", "--eval-freq", "100", "--eval-tasks", "1"]
+    argv += ["--checkpoint-freq", "100", "--output", str(tmp_path), "--no-progress"]
+    assert train.main(argv) == 0
+    first = yaml.safe_load((tmp_path / "config.yml").read_text())["budget"]
+    assert first["cpu_time_s"] > 0 and first["wall_time_s"] > 0
+
+    # A curve from before the elapsed-time columns: its wall time is rebuilt from the clock and the budget.
+    import compare  # baselines/compare.py
+
+    legacy = tmp_path.parent / "legacy"
+    legacy.mkdir()
+    (legacy / "config.yml").write_text((tmp_path / "config.yml").read_text())
+    with (tmp_path / "evaluations.csv").open() as source, (legacy / "evaluations.csv").open("w") as target:
+        rows = list(csv.DictReader(source))
+        old_columns = [c for c in rows[0] if c not in ("wall_time_s", "cpu_time_s")]
+        writer = csv.DictWriter(target, fieldnames=old_columns, extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(rows)
+    recorded, rebuilt = compare.learning_curve(tmp_path), compare.learning_curve(legacy)
+    assert len(rows) == 3 and np.array_equal(recorded["timesteps"], [100, 200, 200])
+    assert rebuilt["wall_time_s"] == pytest.approx(recorded["wall_time_s"], abs=0.2)
+    argv[argv.index("200")] = "300"
+    assert train.main(argv) == 0
+    second = yaml.safe_load((tmp_path / "config.yml").read_text())["budget"]
+    assert second["cpu_time_s"] > first["cpu_time_s"] and second["wall_time_s"] > first["wall_time_s"]
+    with (tmp_path / "evaluations.csv").open() as handle:
+        rows = list(csv.DictReader(handle))
+    cpu = [float(r["cpu_time_s"]) for r in rows]
+    wall = [float(r["wall_time_s"]) for r in rows]
+    assert cpu == sorted(cpu) and wall == sorted(wall) and cpu[-1] <= second["cpu_time_s"] + 0.05
+
+    # A folder from before CPU time was recorded: a resumed run cannot know the total, so it records none.
+    config = yaml.safe_load((tmp_path / "config.yml").read_text())
+    del config["budget"]["cpu_time_s"]
+    (tmp_path / "config.yml").write_text(yaml.safe_dump(config, sort_keys=False))
+    argv[argv.index("300")] = "400"
+    assert train.main(argv) == 0
+    assert yaml.safe_load((tmp_path / "config.yml").read_text())["budget"]["cpu_time_s"] is None
