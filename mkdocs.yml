@@ -54,6 +54,7 @@ nav:
   - Expert: expert.md
   - Paper reproduction: paper-reproduction.md
   - RL baselines: rl-baselines.md
+  - Imitation: imitation.md
   - Robustness: robustness.md
   - Physical limit: physical-limit.md
   - Performance: performance.md

@@ -34,6 +34,8 @@ AGENT_NAMES = {
     "tqc": "TQC",
     "her": "SAC + HER",
     "residual": "residual SAC on the expert",
+    "bc_cycle": "BC, cycle level",
+    "dagger_cycle": "DAgger, cycle level",
 }
 
 sys.path.insert(0, str(ROOT / "baselines"))
