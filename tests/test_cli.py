@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import re
 import subprocess
@@ -225,6 +226,10 @@ def test_benchmark_lists_and_delegates(capsys: pytest.CaptureFixture[str]) -> No
 
 
 def test_analyze_is_reachable(capsys: pytest.CaptureFixture[str]) -> None:
+    if importlib.util.find_spec("sympy") is None:
+        code, _, err = run(capsys, "analyze", "--help")
+        assert code == 1 and "underactuated2r[analysis]" in err and "Traceback" not in err
+        return
     code, out, _ = run(capsys, "analyze", "--help")
     assert code == 0 and "theta2" in out
 
@@ -264,6 +269,8 @@ BAD_ARGUMENTS = [
 def test_bad_arguments_exit_2_with_one_line(
     argv: list[str], capsys: pytest.CaptureFixture[str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
+    if argv[:1] == ["dataset"] and importlib.util.find_spec("minari") is None:
+        pytest.skip('dataset commands need the "data" extra (minari) before they read their arguments')
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "datasets"))
     monkeypatch.chdir(ROOT)
     code, _, err = run(capsys, *argv)

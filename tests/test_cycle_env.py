@@ -22,6 +22,9 @@ from underactuated2r.model import ArmParameters
 from underactuated2r.model.rollouts import basis_matrix
 from underactuated2r.tasks import Task, paper_cases
 
+# The checker also renders in "human" mode, which needs the "render" extra (pygame).
+HAVE_PYGAME = importlib.util.find_spec("pygame") is not None
+
 HAS_SB3 = importlib.util.find_spec("stable_baselines3") is not None
 REST_TASK = Task((0.3, 1.1, 0.0, 0.0), (0.3, 1.1), name="rest_at_target")
 
@@ -60,7 +63,7 @@ def small_actions(n_cycles: int, n_basis: int = 8, seed: int = 0) -> np.ndarray:
 
 def test_the_cycle_env_passes_gymnasiums_checker() -> None:
     env = gym.make(underactuated2r.CYCLE_ENV_ID)
-    check_env(env.unwrapped)
+    check_env(env.unwrapped, skip_render_check=not HAVE_PYGAME)
     assert env.action_space.shape == (8,) and env.observation_space.shape == (12,)
 
 

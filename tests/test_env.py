@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import math
 import warnings
 
@@ -16,6 +17,9 @@ from underactuated2r.model import ArmParameters
 from underactuated2r.tasks import distance_to_singular
 
 from reference_dynamics import paper_derivative, rk4_step
+
+# The checker also renders in "human" mode, which needs the "render" extra (pygame).
+HAVE_PYGAME = importlib.util.find_spec("pygame") is not None
 
 
 def make(**kwargs: object) -> gym.Env:
@@ -38,9 +42,9 @@ def test_registration_and_time_limit() -> None:
 def test_gymnasium_env_checker_passes() -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        check_env(make().unwrapped, skip_render_check=False)
-        check_env(make(render_mode="rgb_array").unwrapped)
-    check_env(make())
+        check_env(make().unwrapped, skip_render_check=not HAVE_PYGAME)
+        check_env(make(render_mode="rgb_array").unwrapped, skip_render_check=not HAVE_PYGAME)
+    check_env(make(), skip_render_check=not HAVE_PYGAME)
 
 
 def test_sb3_env_checker_passes() -> None:
@@ -250,7 +254,7 @@ def test_human_render_with_dummy_display(monkeypatch: pytest.MonkeyPatch) -> Non
 
 def test_goal_env_follows_the_gymnasium_robotics_convention() -> None:
     env = gym.make("Underactuated2RGoal-v0")
-    check_env(env.unwrapped)
+    check_env(env.unwrapped, skip_render_check=not HAVE_PYGAME)
     obs, _ = env.reset(seed=0, options={"initial_state": [0.0, 1.1], "target": [0.5, 0.8]})
     assert set(obs) == {"observation", "achieved_goal", "desired_goal"}
     obs, reward, *_, info = env.step(np.array([0.3]))

@@ -554,8 +554,12 @@ def _one_line(exc: BaseException) -> str:
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv[:1] == ["analyze"]:
-        from underactuated2r.analysis.report import main as analyze_main
-
+        try:
+            from underactuated2r.analysis.report import main as analyze_main
+        except ImportError as exc:
+            print(f"underactuated2r: error: analyze needs sympy ({_one_line(exc)}); "
+                  "pip install 'underactuated2r[analysis]'", file=sys.stderr)  # fmt: skip
+            return 1
         try:
             return int(analyze_main(argv[1:]) or 0)
         except SystemExit as exc:  # its own argparse: --help (0) or a bad argument (2)
