@@ -15,6 +15,7 @@ import math
 import re
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 __all__ = [
     "EXTRAS",
@@ -147,3 +148,27 @@ def unknown_commands(blocks: list[Block], root: Path) -> list[str]:
     unknown += [f"benchmark {n}" for n in re.findall(r"underactuated2r benchmark (\w+)", code) if n not in benchmark_scripts()]
     unknown += [f"script {s}" for s in re.findall(r"python (\S+\.py)", code) if not (root / s).is_file()]
     return unknown
+
+
+def check_block(block: Block, tmp_path: Path, monkeypatch: Any, seconds: float) -> None:
+    """Run one python block as a reader would and check it prints what its ``# ->`` lines show.
+
+    It runs in ``tmp_path`` with Minari datasets there too, is skipped when it needs a
+    missing extra, and must finish within ``seconds`` once the expert's library is built.
+    """
+    import time
+
+    import pytest
+
+    missing = missing_extra(block.code)
+    if missing:
+        pytest.skip(f"needs {missing} (an optional extra)")
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
+    warm_up(block.code)
+    started = time.perf_counter()
+    printed = run_block(block)
+    assert time.perf_counter() - started < seconds
+    expected = expected_lines(block.code)
+    if expected:
+        assert not output_mismatches(printed, expected), output_mismatches(printed, expected)

@@ -13,20 +13,17 @@ import importlib.util
 import os
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
 
 from markdown_blocks import (
     Block,
+    check_block,
     expected_lines,
     fenced_blocks,
-    missing_extra,
     output_mismatches,
-    run_block,
     unknown_commands,
-    warm_up,
 )
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -70,19 +67,8 @@ def test_the_site_builds_strictly(tmp_path: Path) -> None:
 def test_python_block_runs_and_prints_what_it_shows(
     block: Block, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    missing = missing_extra(block.code)
-    if missing:
-        pytest.skip(f"needs {missing} (an optional extra)")
-    monkeypatch.chdir(tmp_path)
-    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
-    warm_up(block.code)
-    started = time.perf_counter()
-    printed = run_block(block)
     # All blocks of the README and the docs together must stay under a minute.
-    assert time.perf_counter() - started < 20
-    expected = expected_lines(block.code)
-    if expected:
-        assert not output_mismatches(printed, expected), output_mismatches(printed, expected)
+    check_block(block, tmp_path, monkeypatch, seconds=20)
     if "write_trajectory_csv" in block.code:
         assert (tmp_path / "case1.csv").stat().st_size > 0 and (tmp_path / "case1.png").stat().st_size > 10_000
 

@@ -10,19 +10,15 @@ from __future__ import annotations
 
 import re
 import shlex
-import time
 from pathlib import Path
 
 import pytest
 
 from markdown_blocks import (
+    check_block,
     expected_lines,
     fenced_blocks,
-    missing_extra,
-    output_mismatches,
-    run_block,
     unknown_commands,
-    warm_up,
 )
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -41,19 +37,8 @@ def test_the_readme_has_a_runnable_quick_start() -> None:
 
 @pytest.mark.parametrize("block", PYTHON_BLOCKS, ids=[block.label for block in PYTHON_BLOCKS])
 def test_python_block_runs_and_prints_what_it_shows(block, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    missing = missing_extra(block.code)
-    if missing:
-        pytest.skip(f"needs {missing} (an optional extra)")
-    monkeypatch.chdir(tmp_path)
-    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
-    warm_up(block.code)
-    started = time.perf_counter()
-    printed = run_block(block)
     # All blocks of the README and the docs together must stay under a minute.
-    assert time.perf_counter() - started < 30
-    expected = expected_lines(block.code)
-    if expected:
-        assert not output_mismatches(printed, expected), output_mismatches(printed, expected)
+    check_block(block, tmp_path, monkeypatch, seconds=30)
 
 
 def _commands(prefix: str) -> list[str]:
