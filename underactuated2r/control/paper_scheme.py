@@ -38,7 +38,6 @@ Period. The paper uses ``T = 1`` s. For another period the equations are solved 
 from __future__ import annotations
 
 import math
-import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from fractions import Fraction
@@ -48,6 +47,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from underactuated2r import model
+from underactuated2r._deprecation import moved_names
 from underactuated2r._validate import choice, finite_array, positive
 from underactuated2r.control.base import Controller
 from underactuated2r.control.planner import paper_family_coefficients
@@ -466,16 +466,11 @@ class PaperSchemeController(Controller):
         return float(model.torque_for_acceleration(self.params, state, u))
 
 
-def __getattr__(name: str) -> Any:
-    # Old names of moved or renamed objects: still importable, with a warning.
-    moved = {
-        "input_polynomial": ("underactuated2r.control.planner.paper_family_coefficients", paper_family_coefficients),
-        "CyclePlan": ("underactuated2r.control.paper_scheme.PaperCyclePlan", PaperCyclePlan),
-    }
-    if name in moved:
-        new_name, value = moved[name]
-        warnings.warn(
-            f"underactuated2r.control.paper_scheme.{name} is deprecated; use {new_name}", DeprecationWarning, stacklevel=2
-        )
-        return value
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+# Old names of moved or renamed objects: still importable, with a warning.
+__getattr__ = moved_names(
+    __name__,
+    {
+        "input_polynomial": "underactuated2r.control.planner:paper_family_coefficients",
+        "CyclePlan": "underactuated2r.control.paper_scheme:PaperCyclePlan",
+    },
+)

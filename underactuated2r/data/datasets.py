@@ -41,6 +41,7 @@ import numpy as np
 
 import underactuated2r
 from underactuated2r import _progress
+from underactuated2r._deprecation import moved_names
 from underactuated2r._validate import integer, nonnegative
 from underactuated2r.control.base import Policy
 from underactuated2r.evaluation.policies import POLICIES
@@ -410,17 +411,6 @@ def replay_episode(dataset: Any, index: int) -> dict[str, float]:
     }
 
 
-_MOVED = {"resolve_policy", "PolicySource"}
-
-
-def __getattr__(name: str) -> Any:
-    if name in _MOVED:
-        warnings.warn(
-            f"underactuated2r.data.datasets.{name} is deprecated; import it from underactuated2r.evaluation.policies",
-            DeprecationWarning,
-            stacklevel=2,
-        )
-        from underactuated2r.evaluation import policies
-
-        return getattr(policies, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__ = moved_names(
+    __name__, {name: f"underactuated2r.evaluation.policies:{name}" for name in ("resolve_policy", "PolicySource")}
+)

@@ -34,10 +34,9 @@ Modules:
 
 from __future__ import annotations
 
-import warnings
-from collections.abc import Callable
 from typing import Any
 
+from underactuated2r._deprecation import moved_names
 from underactuated2r.model._kernels import TRIG_ANCHOR_SUBSTEPS, TRIG_SHIFT_LIMIT
 from underactuated2r.model._parallel import (
     BLOCK_EVALUATION_NS,
@@ -115,19 +114,12 @@ def _step_generalized_into(
     step_into(coefficients, state, tau1, dt, substeps, out, passive_torque=tau2)
 
 
-_DEPRECATED: dict[str, tuple[Callable[..., None], str]] = {
-    "step_generalized_into": (
-        _step_generalized_into,
-        "step_into(coefficients, state, tau1, dt, substeps, out, passive_torque=tau2)",
-    ),
-}
-
-
-def __getattr__(name: str) -> Any:
-    if name in _DEPRECATED:
-        target, replacement = _DEPRECATED[name]
-        warnings.warn(
-            f"underactuated2r.model.{name} is deprecated; use {replacement}", DeprecationWarning, stacklevel=2
+__getattr__ = moved_names(
+    __name__,
+    {
+        "step_generalized_into": (
+            "underactuated2r.model:_step_generalized_into",
+            "use step_into(coefficients, state, tau1, dt, substeps, out, passive_torque=tau2)",
         )
-        return target
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    },
+)

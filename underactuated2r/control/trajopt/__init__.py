@@ -17,9 +17,7 @@ NLP that is built does, through ``import_casadi``.
 
 from __future__ import annotations
 
-import warnings
-from typing import Any
-
+from underactuated2r._deprecation import moved_names
 from underactuated2r.control.trajopt.dynamics import (
     casadi_accelerations,
     casadi_dynamics,
@@ -61,17 +59,4 @@ __all__ = [
 ]
 
 # The success tolerances belong to underactuated2r.metrics; these names still resolve here.
-_MOVED_TO_METRICS = ("POS_TOL", "VEL_TOL")
-
-
-def __getattr__(name: str) -> Any:
-    if name in _MOVED_TO_METRICS:
-        warnings.warn(
-            f"underactuated2r.control.trajopt.{name} is deprecated; import it from underactuated2r.metrics",
-            DeprecationWarning,
-            stacklevel=2,
-        )
-        from underactuated2r import metrics
-
-        return getattr(metrics, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__ = moved_names(__name__, {name: f"underactuated2r.metrics:{name}" for name in ("POS_TOL", "VEL_TOL")})
