@@ -188,6 +188,8 @@ def test_the_reward_is_minus_the_cycle_end_error_and_speed_plus_the_bonus() -> N
         ({"end_speed_weight": float("nan")}, "end_speed_weight"),
         ({"torque_limit": 0.0}, "torque_limit"),
         ({"wheel": 1.0}, "wheel"),
+        ({"joint1_to_target": "yes"}, "joint1_to_target"),
+        ({"joint1_to_target": True, "n_basis": 2}, "n_basis"),
     ],
 )
 def test_bad_arguments_name_the_field(kwargs: dict[str, Any], field: str) -> None:
@@ -205,14 +207,58 @@ def test_a_bad_action_raises_and_leaves_the_state_unchanged() -> None:
     np.testing.assert_array_equal(env.unwrapped.plant.state, before)
 
 
+def test_joint1_to_target_brings_joint_1_to_rest_at_its_target_whatever_the_action() -> None:
+    env = Underactuated2RCycleEnv(joint1_to_target=True)
+    assert env.action_space.shape == (6,)
+    check_env(env, skip_render_check=True)
+    rng = np.random.default_rng(3)
+    # From rest, and from a moving start with the target across the wrap at +-pi. Joint 1 lands
+    # within the zero-order hold's error: each step's torque is computed at the step's start
+    # state, and the speeds the passive joint reaches shift joint 1's acceleration within it.
+    for start, target, bound in [
+        ((0.0, 1.1, 0.0, 0.0), (0.5, 0.8), 0.02),
+        ((3.0, -1.0, 0.4, -0.7), (-2.9, -1.3), 0.02),
+    ]:
+        for _ in range(3):
+            env.reset(seed=0, options={"initial_state": list(start), "target": list(target)})
+            _, _, _, _, info = env.step(rng.uniform(-0.05, 0.05, 6).astype(np.float32))
+            assert info["clipped_steps"] == 0
+            assert abs(info["error"][0]) < bound and abs(info["state"][2]) < bound
+            # while the passive joint moves with the action
+            assert abs(info["error"][1]) > 1e-2
+    # without the parameterisation the same zero action leaves joint 1's error where it was
+    plain = Underactuated2RCycleEnv()
+    plain.reset(seed=0, options={"initial_state": [0.0, 1.1, 0.0, 0.0], "target": [0.5, 0.8]})
+    assert abs(plain.step(np.zeros(8, dtype=np.float32))[4]["error"][0] - 0.5) < 1e-9
+
+
+def test_joint1_to_target_spans_exactly_the_polynomials_that_leave_joint_1_alone() -> None:
+    executor = Underactuated2RCycleEnv(joint1_to_target=True).executor
+    params, x = ArmParameters(), np.array([0.2, 1.0, 0.0, 0.0])
+    basis = basis_matrix(8)
+    # an independent computation of joint 1's end state: the exact rollout of each direction, joint 2 frozen far
+    for column in executor.null_space.T:
+        states, _ = model.rollout_acceleration_polynomial_zoh(params, x, 50.0 * column @ basis, 1.0, 0.01, 8)
+        assert abs(states[-1, 0] - x[0]) < 2e-3 and abs(states[-1, 2]) < 2e-3
+    np.testing.assert_allclose(executor.null_space.T @ executor.null_space, np.eye(6), atol=1e-12)
+    np.testing.assert_allclose(executor.joint1_map @ executor.null_space, 0.0, atol=1e-12)
+    # the least-norm part is orthogonal to the action's span: the action cannot undo it
+    a1 = executor.joint1_coefficients(x, np.array([0.7, 1.0]))
+    np.testing.assert_allclose(executor.null_space.T @ a1, 0.0, atol=1e-9)
+    assert np.linalg.norm(a1) > 1.0
+
+
 # ------------------------------------------------------------------------------ the wrapper
 
 
-@pytest.mark.parametrize("kwargs", [{}, {"period": 0.5, "n_basis": 5, "torque_limit": 4.0, "m2": 0.6}])
+@pytest.mark.parametrize(
+    "kwargs",
+    [{}, {"period": 0.5, "n_basis": 5, "torque_limit": 4.0, "m2": 0.6}, {"joint1_to_target": True}],
+)
 def test_the_wrapper_reproduces_the_cycle_envs_trajectory_exactly(kwargs: dict[str, Any]) -> None:
-    cycle_kwargs = {k: v for k, v in kwargs.items() if k in ("period", "n_basis")}
+    cycle_kwargs = {k: v for k, v in kwargs.items() if k in ("period", "n_basis", "joint1_to_target")}
     plant_kwargs = {k: v for k, v in kwargs.items() if k not in cycle_kwargs}
-    n_basis = kwargs.get("n_basis", 8)
+    n_basis = kwargs.get("n_basis", 8) - (2 if kwargs.get("joint1_to_target") else 0)
     cycles = round(10.0 / kwargs.get("period", 1.0))
     actions = small_actions(cycles, n_basis, seed=1)
     env = Underactuated2RCycleEnv(**kwargs)  # unwrapped: as many cycles as the standard episode has

@@ -14,10 +14,11 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from underactuated2r._validate import finite_array, integer, nonnegative, positive
 from underactuated2r.envs.underactuated2r import OBSERVATION_NAMES, Underactuated2REnv, UniformBox, decode_observation
+from underactuated2r.metrics import wrap_angle
 from underactuated2r.model import ArmParameters, rollout_acceleration_polynomial_zoh
 from underactuated2r.model.rollouts import basis_matrix
 
@@ -36,7 +37,7 @@ FloatArray = NDArray[np.float64]
 #: Normalised coefficient at ``|action| = 1``; see "Action Space" in ``Underactuated2RCycleEnv``.
 DEFAULT_COEFFICIENT_SCALE = 1500.0
 #: The constructor arguments of the cycle env that its plant, ``Underactuated2R-v0``, does not take.
-CYCLE_ARGUMENTS = ("period", "n_basis", "coefficient_scale", "end_speed_weight")
+CYCLE_ARGUMENTS = ("period", "n_basis", "coefficient_scale", "end_speed_weight", "joint1_to_target")
 
 
 def split_cycle_kwargs(kwargs: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
@@ -100,6 +101,10 @@ class CycleExecutor:
         period: cycle period (s), a whole number of control steps.
         n_basis: number of basis polynomials ``K``.
         coefficient_scale: normalised coefficient at ``|action| = 1``.
+        joint1_to_target: when True the action has ``n_basis - 2`` coordinates in the
+            polynomials that leave joint 1's end state unchanged, and the executor adds
+            the least-norm coefficients that bring joint 1 to its target at rest (see
+            "Action Space" of ``Underactuated2RCycleEnv``).
     """
 
     def __init__(
@@ -112,6 +117,7 @@ class CycleExecutor:
         period: float,
         n_basis: int,
         coefficient_scale: float,
+        joint1_to_target: bool = False,
     ) -> None:
         self.params = params
         self.dt, self.substeps = float(dt), int(substeps)
@@ -126,18 +132,52 @@ class CycleExecutor:
         self.n_basis = integer("n_basis", n_basis, low=1, high=16)
         self.coefficient_scale = positive("coefficient_scale", coefficient_scale)
         self._basis = basis_matrix(self.n_basis) / self.period**2
+        if not isinstance(joint1_to_target, (bool, np.bool_)):
+            raise ValueError(f"joint1_to_target must be True or False, got {joint1_to_target!r}")
+        self.joint1_to_target = bool(joint1_to_target)
+        if self.joint1_to_target and self.n_basis < 3:
+            raise ValueError(f"n_basis must be >= 3 with joint1_to_target=True, got {self.n_basis}")
+        # Joint 1's end state is linear in the coefficients when its acceleration is the
+        # held midpoint sample u_k of each control step: dq1(T) = dq1(0) + dt sum u_k and
+        # q1(T) = q1(0) + T dq1(0) + dt^2 sum (n - k - 1/2) u_k.
+        midpoints = (np.arange(self.n_steps) + 0.5) / self.n_steps
+        samples = np.vander(midpoints, self.n_basis + 2, increasing=True) @ self._basis.T
+        self.joint1_map = np.stack(
+            [self.dt * samples.sum(axis=0), self.dt**2 * (self.n_steps - 0.5 - np.arange(self.n_steps)) @ samples]
+        )
+        _, _, rows = np.linalg.svd(self.joint1_map)
+        self.null_space = rows[2:].T.copy()
+        self.joint1_inverse = np.linalg.pinv(self.joint1_map)
+        self.action_dim = self.n_basis - 2 if self.joint1_to_target else self.n_basis
 
-    def coefficients(self, action: Any) -> tuple[FloatArray, bool]:
-        """The normalised coefficients ``a`` of a coefficient action, and whether it was clipped to [-1, 1]."""
-        a = finite_array("action", action, shape=(self.n_basis,))
-        clipped = bool(np.any(np.abs(a) > 1.0))
-        return np.clip(a, -1.0, 1.0) * self.coefficient_scale, clipped
+    def coefficients(
+        self, action: Any, state: ArrayLike | None = None, target: ArrayLike | None = None
+    ) -> tuple[FloatArray, bool]:
+        """The basis coefficients ``a`` of an action, and whether the action was clipped to [-1, 1].
+
+        With ``joint1_to_target`` the cycle-start ``state`` and the ``target`` are needed.
+        """
+        v = finite_array("action", action, shape=(self.action_dim,))
+        clipped = bool(np.any(np.abs(v) > 1.0))
+        v = np.clip(v, -1.0, 1.0) * self.coefficient_scale
+        if not self.joint1_to_target:
+            return v, clipped
+        if state is None or target is None:
+            raise ValueError("state and target are needed with joint1_to_target=True")
+        return self.joint1_coefficients(state, target) + self.null_space @ v, clipped
+
+    def joint1_coefficients(self, state: ArrayLike, target: ArrayLike) -> FloatArray:
+        """The least-norm coefficients that bring joint 1 from ``state`` to rest at its (wrapped) target."""
+        x = np.asarray(state, dtype=np.float64)
+        error1 = float(wrap_angle(float(np.asarray(target, dtype=np.float64)[0]) - x[0]))
+        change = np.array([-x[2], error1 - self.period * x[2]])
+        return self.joint1_inverse @ change
 
     def command(self, observation: Any, action: Any) -> CycleCommand:
         """Plan and clip one cycle from ``observation`` (the 12 standard features) under ``action``."""
-        a, action_clipped = self.coefficients(action)
         obs = finite_array("observation", observation, shape=(len(OBSERVATION_NAMES),))
-        state, _ = decode_observation(obs, self.speed_scale)
+        state, target = decode_observation(obs, self.speed_scale)
+        a, action_clipped = self.coefficients(action, state, target)
         states, torques = rollout_acceleration_polynomial_zoh(
             self.params, state, a @ self._basis, self.period, self.dt, self.substeps
         )
@@ -167,6 +207,18 @@ class Underactuated2RCycleEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]])
     ``underactuated2r.model.rollouts.basis_matrix``): exactly the expert planner's
     input. Finite actions outside [-1, 1] are clipped (``info["action_clipped"]``);
     NaN, inf or a wrong shape raise ``ValueError``.
+
+    With ``joint1_to_target=True`` the action is ``Box(-1, 1, (n_basis - 2,))``, the
+    coordinates ``v`` in an orthonormal basis ``N`` of the polynomials that leave joint
+    1's end position and speed unchanged, and ``a = a_1(x, target) + N v *
+    coefficient_scale``. ``a_1`` is the least-norm coefficient vector that brings joint 1
+    from the cycle-start state to rest at its wrapped target at the cycle end, a fixed
+    linear map of ``(dtheta1, e1)`` (``CycleExecutor.joint1_coefficients``; computed for
+    the held midpoint acceleration of each control step, so the executed joint 1 lands
+    within the discretisation error of the zero-order hold). Joint 1 is actuated: this
+    leaves the policy only the passive joint, whose end state depends on ``v`` at second
+    order (through the Lie bracket of the drift and input fields), which makes the
+    policy's errors cost far less.
 
     ``coefficient_scale`` (1500) was measured on the expert's warm-start library (1333
     rest-to-rest solutions over ``theta2(0)`` and errors up to 1 rad, nominal arm): the
@@ -237,7 +289,8 @@ class Underactuated2RCycleEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]])
     * ``period`` (1.0 s): the cycle period ``T``;
     * ``n_basis`` (8): number of coefficients ``K``, 1 to 16;
     * ``coefficient_scale`` (1500): normalised coefficient at ``|action| = 1``;
-    * ``end_speed_weight`` (``pos_tol / vel_tol``, s): reward weight of the end speeds.
+    * ``end_speed_weight`` (``pos_tol / vel_tol``, s): reward weight of the end speeds;
+    * ``joint1_to_target`` (False): the action parameterisation above.
 
     ## Period handling
 
@@ -264,19 +317,20 @@ class Underactuated2RCycleEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]])
         n_basis: int = 8,
         coefficient_scale: float = DEFAULT_COEFFICIENT_SCALE,
         end_speed_weight: float | None = None,
+        joint1_to_target: bool = False,
         **plant_kwargs: Any,
     ) -> None:
         self.plant = Underactuated2REnv(render_mode, **plant_kwargs)
         self.render_mode = render_mode
         self.executor = CycleExecutor(
             self.plant.params, self.plant.dt, self.plant.substeps, self.plant.torque_limit,
-            self.plant.speed_scale, period, n_basis, coefficient_scale,
+            self.plant.speed_scale, period, n_basis, coefficient_scale, joint1_to_target,
         )  # fmt: skip
         if end_speed_weight is None:
             self.end_speed_weight = self.plant.pos_tol / self.plant.vel_tol
         else:
             self.end_speed_weight = nonnegative("end_speed_weight", end_speed_weight)
-        self.action_space = UniformBox(-1.0, 1.0, (self.executor.n_basis,), np.float32)
+        self.action_space = UniformBox(-1.0, 1.0, (self.executor.action_dim,), np.float32)
         self.observation_space = spaces.Box(
             self.plant.observation_space.low, self.plant.observation_space.high, dtype=np.float32
         )

@@ -1,0 +1,400 @@
+"""A cycle-level SB3 policy trained by gradients through a differentiable rollout of the steering cycle.
+
+    python baselines/cycle_gradient.py --seed 0                # one seed into baselines/models/apg_cycle/seed0
+    python baselines/cycle_gradient.py --seed 0 --quick        # smoke sizes, into a scratch folder
+
+The policy is the actor of an SB3 ``PPO("MlpPolicy", cycle_env)`` on
+``Underactuated2RCycle-v0`` with ``joint1_to_target=True``: from the cycle-start
+observation it chooses the ``n_basis - 2`` coordinates of the joint-1 acceleration
+polynomial that steer the passive joint, while the env's fixed execution code takes
+joint 1 to its target at rest. Its features extractor, ``SteeringFeatures``, appends the
+error's direction and ``sqrt``/``log`` of its size to the 12 standard features.
+
+Training needs no teacher and no solver. Each iteration executes one cycle exactly as
+the env does (computed torque on the nominal model, held over each control step, RK4,
+torque clipped) in a torch float64 rollout, for a batch of cycle-start states, and
+descends the gradient of
+
+    mean log(d_end + floor) + torque_weight * mean relu(|tau| / limit - margin)^2
+                            + action_weight * mean relu(|action| - 1)^2,
+
+``d = sqrt(e1^2 + e2^2 + (w dtheta1)^2 + (w dtheta2)^2)`` at the cycle end (``w =
+pos_tol / vel_tol``, the cycle env's reward weight). The logarithm weighs halving a
+small error as much as halving a large one, which is what iterating the cycle needs.
+The states come from the task distribution (at rest) and, refreshed as training goes,
+from the cycle starts the current policy itself reaches in a 10-cycle episode
+(on-policy states, as in DAgger, with the objective instead of a teacher).
+
+Tasks come from ``TaskDistribution`` with generators seeded below ``EVALUATION_SEED``
+(10 000); the learning curve uses ``random_suite(200, seed=1000)``. The run saves a
+checkpoint every ``--checkpoint-every`` iterations and resumes from the latest one.
+The folder it writes is what ``SB3Agent.load`` loads: ``model.zip``, ``config.yml``
+(``level: cycle``), ``evaluations.csv``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import subprocess
+import sys
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import yaml
+from stable_baselines3 import PPO
+
+from underactuated2r.envs.cycle import Underactuated2RCycleEnv
+from underactuated2r.evaluation.features import SteeringFeatures
+from underactuated2r.model._kernels import _A, _B, _B1, _B2, _C2, _D, _VC
+from underactuated2r.tasks import EVALUATION_SEED, TaskDistribution, random_suite
+
+ROOT = Path(__file__).resolve().parents[1]
+MODELS = ROOT / "baselines" / "models"
+ENV_KWARGS: dict[str, Any] = {"period": 1.0, "n_basis": 8, "coefficient_scale": 1500.0, "joint1_to_target": True}
+DEV_SUITE_SEED = 1000
+#: Seeds of the training-task generators: ``TASK_SEED_BASE + 100 * seed + refresh``, all below 10 000.
+TASK_SEED_BASE = 3000
+CYCLES_PER_EPISODE = 10
+TOLERANCES = ((0.35, 1.0), (0.1, 0.2), (0.05, 0.1), (0.01, 0.05))
+
+
+@dataclass
+class Hyperparameters:
+    net_arch: tuple[int, ...] = (256, 256, 256)
+    learning_rate: float = 1e-3
+    final_learning_rate: float = 5e-5
+    batch: int = 256
+    iterations: int = 6000
+    min_error_scale: float = 0.003
+    pool: int = 30000
+    refresh_every: int = 100
+    refresh_tasks: int = 512
+    train_substeps: int = 1
+    floor: float = 1e-4
+    torque_margin: float = 0.9
+    torque_weight: float = 10.0
+    action_weight: float = 10.0
+    grad_clip: float = 1.0
+    dev_tasks: int = 200
+    evaluate_every: int = 500
+    checkpoint_every: int = 250
+
+    @classmethod
+    def quick(cls) -> Hyperparameters:
+        return cls(batch=32, iterations=6, pool=400, refresh_every=3, refresh_tasks=16, dev_tasks=4,
+                   evaluate_every=3, checkpoint_every=3)  # fmt: skip
+
+
+class TorchCycle:
+    """The cycle env's execution in torch float64: the same plan, torques, clipping and RK4 as ``CycleExecutor``."""
+
+    def __init__(self, env: Underactuated2RCycleEnv) -> None:
+        executor, plant = env.executor, env.plant
+        self.p = plant.params.coefficients()
+        self.dt, self.n = executor.dt, executor.n_steps
+        self.period, self.scale = executor.period, executor.coefficient_scale
+        self.torque_limit, self.speed_scale, self.max_speed = plant.torque_limit, plant.speed_scale, plant.max_speed
+        self.end_speed_weight = env.end_speed_weight
+        self.pos_tol, self.vel_tol = plant.pos_tol, plant.vel_tol
+        midpoints = (np.arange(self.n) + 0.5) / self.n
+        samples = np.vander(midpoints, executor.n_basis + 2, increasing=True) @ executor._basis.T  # (n, K)
+        self.samples = torch.tensor(samples)
+        self.null_space = torch.tensor(executor.null_space)
+        self.joint1_inverse = torch.tensor(executor.joint1_inverse)
+
+    def _terms(self, x: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        p = self.p
+        s2, c2 = torch.sin(x[:, 1]), torch.cos(x[:, 1])
+        dq1, dq2 = x[:, 2], x[:, 3]
+        m11 = p[_A] + 2.0 * p[_B] * c2
+        m12 = p[_D] + p[_B] * c2
+        h1 = -p[_B] * s2 * (2.0 * dq1 * dq2 + dq2 * dq2) + p[_B1] * dq1
+        h2 = p[_B] * s2 * dq1 * dq1 + p[_B2] * dq2 + p[_C2] * torch.tanh(dq2 / p[_VC])
+        return m11, m12, h1, h2
+
+    def derivative(self, x: torch.Tensor, tau: torch.Tensor) -> torch.Tensor:
+        m11, m12, h1, h2 = self._terms(x)
+        d = self.p[_D]
+        ddq1 = (d * (tau - h1) + m12 * h2) / (m11 * d - m12 * m12)
+        ddq2 = -(h2 + m12 * ddq1) / d
+        return torch.stack([x[:, 2], x[:, 3], ddq1, ddq2], dim=1)
+
+    def torque(self, x: torch.Tensor, ddq1: torch.Tensor) -> torch.Tensor:
+        m11, m12, h1, h2 = self._terms(x)
+        ddq2 = -(m12 * ddq1 + h2) / self.p[_D]
+        return m11 * ddq1 + m12 * ddq2 + h1
+
+    def step(self, x: torch.Tensor, tau: torch.Tensor, substeps: int) -> torch.Tensor:
+        h = self.dt / substeps
+        for _ in range(substeps):
+            k1 = self.derivative(x, tau)
+            k2 = self.derivative(x + 0.5 * h * k1, tau)
+            k3 = self.derivative(x + 0.5 * h * k2, tau)
+            k4 = self.derivative(x + h * k3, tau)
+            x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        return x
+
+    def coefficients(self, x: torch.Tensor, target: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        error1 = wrap(target[:, 0] - x[:, 0])
+        change = torch.stack([-x[:, 2], error1 - self.period * x[:, 2]], dim=1)
+        return change @ self.joint1_inverse.T + (action * self.scale) @ self.null_space.T
+
+    def run(
+        self, x: torch.Tensor, target: torch.Tensor, action: torch.Tensor, substeps: int, exact: bool = False
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """One cycle from ``x`` ``(B, 4)``: (end state, planned torques ``(B, n)``, states ``(B, n + 1, 4)``).
+
+        With ``exact`` the torques come from the nominal open-loop plan and the plant
+        applies them clipped, as the env does; otherwise (for gradients) one rollout
+        computes each torque at the current state and clips it.
+        """
+        u = self.coefficients(x, target, action.clamp(-1.0, 1.0)) @ self.samples.T  # (B, n)
+        limit = self.torque_limit
+        planned, states = [], [x]
+        nominal = x
+        for k in range(self.n):
+            tau = self.torque(nominal, u[:, k])
+            planned.append(tau)
+            if exact:
+                nominal = self.step(nominal, tau, substeps)
+                x = self.step(x, tau.clamp(-limit, limit), substeps)
+            else:
+                x = self.step(x, tau.clamp(-limit, limit), substeps)
+                nominal = x
+            states.append(x)
+        return x, torch.stack(planned, dim=1), torch.stack(states, dim=1)
+
+    def observation(self, x: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+        speeds = x[:, 2:].clamp(-self.max_speed, self.max_speed) / self.speed_scale
+        errors = wrap(target - x[:, :2]) / math.pi
+        obs = torch.cat(
+            [torch.cos(x[:, :1]), torch.sin(x[:, :1]), torch.cos(x[:, 1:2]), torch.sin(x[:, 1:2]), speeds,
+             torch.cos(target[:, :1]), torch.sin(target[:, :1]), torch.cos(target[:, 1:2]), torch.sin(target[:, 1:2]),
+             errors],
+            dim=1,
+        )  # fmt: skip
+        return obs.float()
+
+    def distance(self, x: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+        e = wrap(target - x[:, :2])
+        w = self.end_speed_weight
+        return torch.sqrt((e**2).sum(dim=1) + w**2 * (x[:, 2:] ** 2).sum(dim=1) + 1e-20)
+
+    def success(self, x: torch.Tensor, target: torch.Tensor, pos_tol: float, vel_tol: float) -> torch.Tensor:
+        e = wrap(target - x[:, :2]).abs()
+        return (e.max(dim=1).values <= pos_tol) & (x[:, 2:].abs().max(dim=1).values <= vel_tol)
+
+
+def wrap(angle: torch.Tensor) -> torch.Tensor:
+    return torch.remainder(angle + math.pi, 2.0 * math.pi) - math.pi
+
+
+def make_policy(seed: int, hp: Hyperparameters) -> tuple[PPO, Underactuated2RCycleEnv]:
+    env = Underactuated2RCycleEnv(**ENV_KWARGS)
+    policy_kwargs = {
+        "features_extractor_class": SteeringFeatures,
+        "net_arch": {"pi": list(hp.net_arch), "vf": [64, 64]},
+        "activation_fn": torch.nn.Tanh,
+        "log_std_init": -4.0,
+    }
+    return PPO("MlpPolicy", env, policy_kwargs=policy_kwargs, seed=seed, device="cpu"), env
+
+
+def deterministic_action(model: PPO, obs: torch.Tensor) -> torch.Tensor:
+    return model.policy.get_distribution(obs).distribution.mean.double()
+
+
+def tasks_tensor(n: int, seed: int, min_scale: float = 1.0) -> tuple[torch.Tensor, torch.Tensor]:
+    """``n`` tasks of ``TaskDistribution`` at rest; with ``min_scale < 1`` each one's errors shrink by a log-uniform factor.
+
+    The shrunk tasks teach the policy the small errors it meets near convergence,
+    before it converges well enough to visit them itself.
+    """
+    rng = np.random.default_rng(seed)
+    dist = TaskDistribution()
+    tasks = [dist.sample(rng) for _ in range(n)]
+    x = torch.tensor([t.initial_state for t in tasks], dtype=torch.float64)
+    target = torch.tensor([t.target for t in tasks], dtype=torch.float64)
+    if min_scale < 1.0:
+        factor = torch.tensor(10.0 ** rng.uniform(math.log10(min_scale), 0.0, n))
+        x[:, :2] = target - factor[:, None] * wrap(target - x[:, :2])
+    return x, target
+
+
+def episode(model: PPO, cycle: TorchCycle, x: torch.Tensor, target: torch.Tensor, substeps: int) -> dict[str, Any]:
+    """Run ``CYCLES_PER_EPISODE`` exact cycles: the cycle-start states and the final state."""
+    starts, peak = [], torch.zeros(x.shape[0], dtype=torch.float64)
+    with torch.no_grad():
+        for _ in range(CYCLES_PER_EPISODE):
+            starts.append(x)
+            action = deterministic_action(model, cycle.observation(x, target))
+            x, torques, _ = cycle.run(x, target, action, substeps, exact=True)
+            ok = torch.isfinite(x).all(dim=1)
+            x = torch.where(ok[:, None], x, starts[-1])
+            peak = torch.maximum(peak, torques.abs().nan_to_num(math.inf).max(dim=1).values)
+    return {"starts": torch.stack(starts, 1), "final": x, "peak": peak}
+
+
+def dev_metrics(model: PPO, cycle: TorchCycle, dev: tuple[torch.Tensor, torch.Tensor]) -> dict[str, float]:
+    x0, target = dev
+    out = episode(model, cycle, x0, target, substeps=8)
+    final = out["final"]
+    metrics = {
+        f"dev_success_{p:g}rad": float(cycle.success(final, target, p, v).double().mean()) for p, v in TOLERANCES
+    }
+    metrics["dev_success_rate"] = metrics["dev_success_0.01rad"]
+    metrics["dev_final_error_median"] = float(wrap(target - final[:, :2]).norm(dim=1).median())
+    return metrics
+
+
+def git_commit() -> str:
+    try:
+        return subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True, check=True
+        ).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+def train(seed: int, output: Path, hp: Hyperparameters, command: str) -> dict[str, Any]:
+    if not 0 <= seed < 100:
+        raise ValueError(f"seed must lie in [0, 100) so that task seeds stay below {EVALUATION_SEED}, got {seed}")
+    torch.manual_seed(seed)
+    model, env = make_policy(seed, hp)
+    cycle = TorchCycle(env)
+    parameters = list(model.policy.pi_features_extractor.parameters()) + list(
+        model.policy.mlp_extractor.policy_net.parameters()
+    ) + list(model.policy.action_net.parameters())  # fmt: skip
+    optimizer = torch.optim.Adam(parameters, lr=hp.learning_rate)
+    suite = random_suite(hp.dev_tasks, DEV_SUITE_SEED)
+    dev = (
+        torch.tensor([t.initial_state for t in suite], dtype=torch.float64),
+        torch.tensor([t.target for t in suite], dtype=torch.float64),
+    )
+    checkpoint_path = output / "checkpoint.pt"
+    state: dict[str, Any] = {"iteration": 0, "curve": [], "wall": 0.0, "cpu": 0.0, "cycles": 0, "refresh": 0}
+    pool_x, pool_target = tasks_tensor(hp.pool, TASK_SEED_BASE + 100 * seed, hp.min_error_scale)
+    generator = torch.Generator().manual_seed(seed)
+    if checkpoint_path.is_file():
+        saved = torch.load(checkpoint_path, weights_only=False)
+        model.policy.load_state_dict(saved["policy"])
+        optimizer.load_state_dict(saved["optimizer"])
+        pool_x, pool_target, state = saved["pool_x"], saved["pool_target"], saved["state"]
+        generator.set_state(saved["generator"])
+        print(f"resumed at iteration {state['iteration']}", flush=True)
+    wall0, cpu0 = time.perf_counter() - state["wall"], time.process_time() - state["cpu"]
+
+    def clock() -> tuple[float, float]:
+        return time.perf_counter() - wall0, time.process_time() - cpu0
+
+    def record(loss: float) -> None:
+        wall, cpu = clock()
+        row = {"iteration": state["iteration"], "env_steps": state["cycles"] * cycle.n, "train_loss": loss,
+               **dev_metrics(model, cycle, dev), "wall_time_s": round(wall, 1), "cpu_time_s": round(cpu, 1)}  # fmt: skip
+        state["curve"].append(row)
+        print(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in row.items()), flush=True)
+
+    losses: list[float] = []
+    while state["iteration"] < hp.iterations:
+        it = state["iteration"]
+        if it % hp.refresh_every == 0 and it > 0:
+            state["refresh"] += 1
+            task_seed = TASK_SEED_BASE + 100 * seed + state["refresh"] % 100
+            x0, t0 = tasks_tensor(hp.refresh_tasks, task_seed, hp.min_error_scale)
+            visited = episode(model, cycle, x0, t0, hp.train_substeps)
+            new_x = visited["starts"].reshape(-1, 4)
+            new_t = t0[:, None].expand(-1, CYCLES_PER_EPISODE, -1).reshape(-1, 2)
+            state["cycles"] += new_x.shape[0]
+            keep = hp.pool - new_x.shape[0]
+            order = torch.randperm(pool_x.shape[0], generator=generator)[:keep]
+            pool_x, pool_target = torch.cat([pool_x[order], new_x]), torch.cat([pool_target[order], new_t])
+        fraction = it / max(1, hp.iterations - 1)
+        lr = hp.learning_rate * (hp.final_learning_rate / hp.learning_rate) ** fraction
+        for group in optimizer.param_groups:
+            group["lr"] = lr
+        index = torch.randint(0, pool_x.shape[0], (hp.batch,), generator=generator)
+        x, target = pool_x[index], pool_target[index]
+        action = deterministic_action(model, cycle.observation(x, target))
+        end, torques, _ = cycle.run(x, target, action, hp.train_substeps)
+        distance = cycle.distance(end, target)
+        torque_excess = torch.relu(torques.abs() / cycle.torque_limit - hp.torque_margin)
+        action_excess = torch.relu(action.abs() - 1.0)
+        loss = (
+            torch.log(distance + hp.floor).mean()
+            + hp.torque_weight * (torque_excess**2).mean(dim=1).mean()
+            + hp.action_weight * (action_excess**2).sum(dim=1).mean()
+        )
+        optimizer.zero_grad()
+        if torch.isfinite(loss):
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(parameters, hp.grad_clip)
+            optimizer.step()
+        losses.append(float(loss.detach()))
+        state["cycles"] += hp.batch
+        state["iteration"] = it + 1
+        if state["iteration"] % hp.evaluate_every == 0 or state["iteration"] == hp.iterations:
+            record(float(np.mean(losses[-hp.evaluate_every :])))
+        if state["iteration"] % hp.checkpoint_every == 0:
+            state["wall"], state["cpu"] = clock()
+            output.mkdir(parents=True, exist_ok=True)
+            torch.save({"policy": model.policy.state_dict(), "optimizer": optimizer.state_dict(), "pool_x": pool_x,
+                        "pool_target": pool_target, "state": state, "generator": generator.get_state()},
+                       checkpoint_path)  # fmt: skip
+    wall, cpu = clock()
+    output.mkdir(parents=True, exist_ok=True)
+    model.save(output / "model.zip")
+    with (output / "evaluations.csv").open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=list(state["curve"][0]))
+        writer.writeheader()
+        writer.writerows(state["curve"])
+    config = {
+        "algo": "ppo",
+        "level": "cycle",
+        "env_id": "Underactuated2RCycle-v0",
+        "env_kwargs": dict(ENV_KWARGS),
+        "seed": seed,
+        "method": "analytic policy gradient through a differentiable rollout of the cycle, on-policy states",
+        "hyperparams": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(hp).items()},
+        "budget": {
+            "iterations": state["iteration"],
+            "simulated_cycles": state["cycles"],
+            "env_steps": state["cycles"] * cycle.n,
+            "wall_time_s": round(wall, 1),
+            "cpu_time_s": round(cpu, 1),
+        },
+        "final_dev": state["curve"][-1],
+        "command": command,
+        "git_commit": git_commit(),
+    }
+    (output / "config.yml").write_text(yaml.safe_dump(config, sort_keys=False))
+    checkpoint_path.unlink(missing_ok=True)
+    return config
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--quick", action="store_true", help="smoke sizes into --output (default a scratch folder)")
+    parser.add_argument("--output", type=Path, default=None)
+    parser.add_argument("--iterations", type=int, default=None)
+    parser.add_argument("--threads", type=int, default=1, help="torch threads (1 lets two seeds share two cores)")
+    args = parser.parse_args(argv)
+    torch.set_num_threads(args.threads)
+    hp = Hyperparameters.quick() if args.quick else Hyperparameters()
+    if args.iterations is not None:
+        hp.iterations = args.iterations
+    output = args.output or (Path("/tmp/apg_quick") if args.quick else MODELS / "apg_cycle" / f"seed{args.seed}")
+    command = "python baselines/cycle_gradient.py " + " ".join(sys.argv[1:] if argv is None else argv)
+    config = train(args.seed, output, hp, command.strip())
+    print(yaml.safe_dump(config["final_dev"]), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
