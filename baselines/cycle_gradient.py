@@ -1,7 +1,7 @@
 """A cycle-level SB3 policy trained by gradients through a differentiable rollout of the steering cycle.
 
-    python baselines/cycle_gradient.py --seed 0                # one seed into baselines/models/apg_cycle/seed0
-    python baselines/cycle_gradient.py --seed 0 --quick        # smoke sizes, into a scratch folder
+    python baselines/cycle_gradient.py --seeds 0 1 2 3 4 --jobs 2   # the matrix: baselines/models/apg_cycle/seed<k>
+    python baselines/cycle_gradient.py --quick                      # smoke sizes, into a scratch folder
 
 The policy is the actor of an SB3 ``PPO("MlpPolicy", cycle_env)`` on
 ``Underactuated2RCycle-v0`` with ``joint1_to_target=True``: from the cycle-start
@@ -37,10 +37,11 @@ from __future__ import annotations
 import argparse
 import csv
 import math
+import resource
 import subprocess
 import sys
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -70,8 +71,12 @@ class Hyperparameters:
     learning_rate: float = 1e-3
     final_learning_rate: float = 5e-5
     batch: int = 256
-    iterations: int = 6000
-    min_error_scale: float = 0.003
+    iterations: int = 3000
+    min_error_scale: float = 1.0
+    label_tasks: int = 0
+    bc_iterations: int = 0
+    anchor_weight: float = 0.0
+    anchor_iterations: int = 2000
     pool: int = 30000
     refresh_every: int = 100
     refresh_tasks: int = 512
@@ -88,7 +93,14 @@ class Hyperparameters:
     @classmethod
     def quick(cls) -> Hyperparameters:
         return cls(batch=32, iterations=6, pool=400, refresh_every=3, refresh_tasks=16, dev_tasks=4,
-                   evaluate_every=3, checkpoint_every=3)  # fmt: skip
+                   evaluate_every=3, checkpoint_every=3, label_tasks=8, bc_iterations=5,
+                   anchor_iterations=3)  # fmt: skip
+
+
+#: The ``--bc`` variant: expert labels at rest tasks with errors shrunk down to 0.003 of the distribution's.
+WITH_EXPERT_LABELS: dict[str, Any] = {
+    "label_tasks": 6000, "bc_iterations": 3000, "anchor_weight": 1.0, "min_error_scale": 0.003, "iterations": 4000,
+}  # fmt: skip
 
 
 class TorchCycle:
@@ -227,6 +239,60 @@ def tasks_tensor(n: int, seed: int, min_scale: float = 1.0) -> tuple[torch.Tenso
     return x, target
 
 
+LABEL_SEED_BASE = 6000
+
+
+def _label_chunk(arguments: tuple[int, int, float]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Expert labels for ``n`` tasks of one generator: states, targets, normalised coefficients (NaN: none)."""
+    import gymnasium as gym
+    import imitation  # baselines/imitation.py: the expert as a cycle-level teacher
+
+    n, seed, min_scale = arguments
+    torch.set_num_threads(1)
+    x, target = tasks_tensor(n, seed, min_scale)
+    teacher = imitation.Teacher()
+    env = gym.make("Underactuated2R-v0")
+    labels = np.full((n, ENV_KWARGS["n_basis"]), np.nan)
+    for i in range(n):
+        obs, _ = env.reset(options={"initial_state": x[i].tolist(), "target": target[i].tolist()})
+        label = teacher.expert_label(obs)
+        if label is not None:
+            labels[i] = label
+    env.close()
+    return x.numpy(), target.numpy(), labels
+
+
+def expert_labels(n: int, seed: int, min_scale: float, path: Path, workers: int = 2) -> dict[str, torch.Tensor]:
+    """The expert's cycle solutions at ``n`` rest tasks (errors shrunk as in ``tasks_tensor``), cached in ``path``.
+
+    A label is the expert's least-effort one-cycle solution from that state (``imitation.Teacher.expert_label``);
+    states where the expert stretches its period or finds no plan get none.
+    """
+    if not path.is_file():
+        from multiprocessing import get_context
+
+        chunks = [
+            (n // workers + (i < n % workers), LABEL_SEED_BASE + 100 * seed + i, min_scale) for i in range(workers)
+        ]
+        with get_context("spawn").Pool(workers) as pool:
+            parts = pool.map(_label_chunk, chunks)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        np.savez_compressed(
+            path, **{k: np.concatenate([p[j] for p in parts]) for j, k in enumerate(("x", "target", "labels"))}
+        )
+    with np.load(path) as data:
+        keep = np.isfinite(data["labels"]).all(axis=1)
+        return {k: torch.tensor(data[k][keep], dtype=torch.float64) for k in ("x", "target", "labels")}
+
+
+def label_actions(cycle: TorchCycle, data: dict[str, torch.Tensor]) -> torch.Tensor:
+    """The labels as actions of the ``joint1_to_target`` parameterisation: their part in the null space."""
+    a1 = cycle.coefficients(
+        data["x"], data["target"], torch.zeros(data["x"].shape[0], cycle.null_space.shape[1], dtype=torch.float64)
+    )
+    return ((data["labels"] * cycle.scale - a1) @ cycle.null_space) / cycle.scale
+
+
 def episode(model: PPO, cycle: TorchCycle, x: torch.Tensor, target: torch.Tensor, substeps: int) -> dict[str, Any]:
     """Run ``CYCLES_PER_EPISODE`` exact cycles: the cycle-start states and the final state."""
     starts, peak = [], torch.zeros(x.shape[0], dtype=torch.float64)
@@ -289,9 +355,22 @@ def train(seed: int, output: Path, hp: Hyperparameters, command: str) -> dict[st
         generator.set_state(saved["generator"])
         print(f"resumed at iteration {state['iteration']}", flush=True)
     wall0, cpu0 = time.perf_counter() - state["wall"], time.process_time() - state["cpu"]
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if hp.label_tasks > 0:
+        labels = expert_labels(hp.label_tasks, seed, hp.min_error_scale, output / "labels.npz")
+    else:
+        labels = {k: torch.zeros(0, n, dtype=torch.float64) for k, n in (("x", 4), ("target", 2), ("labels", 8))}
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if "label_cpu" not in state:  # the labelling processes' CPU time, counted once
+        state["label_cpu"] = (after.ru_utime + after.ru_stime) - (children.ru_utime + children.ru_stime)
+    label_x, label_target = labels["x"], labels["target"]
+    label_v = label_actions(cycle, labels)
+    state["labels"] = int(label_x.shape[0])
+    if state["labels"] == 0 and (hp.bc_iterations > 0 or hp.anchor_weight > 0):
+        raise ValueError("bc_iterations and anchor_weight need label_tasks > 0")
 
     def clock() -> tuple[float, float]:
-        return time.perf_counter() - wall0, time.process_time() - cpu0
+        return time.perf_counter() - wall0, time.process_time() - cpu0 + state["label_cpu"]
 
     def record(loss: float) -> None:
         wall, cpu = clock()
@@ -300,10 +379,12 @@ def train(seed: int, output: Path, hp: Hyperparameters, command: str) -> dict[st
         state["curve"].append(row)
         print(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in row.items()), flush=True)
 
+    total = hp.bc_iterations + hp.iterations
     losses: list[float] = []
-    while state["iteration"] < hp.iterations:
+    while state["iteration"] < total:
         it = state["iteration"]
-        if it % hp.refresh_every == 0 and it > 0:
+        apg = it - hp.bc_iterations  # < 0 during behaviour cloning
+        if apg > 0 and apg % hp.refresh_every == 0:
             state["refresh"] += 1
             task_seed = TASK_SEED_BASE + 100 * seed + state["refresh"] % 100
             x0, t0 = tasks_tensor(hp.refresh_tasks, task_seed, hp.min_error_scale)
@@ -314,31 +395,42 @@ def train(seed: int, output: Path, hp: Hyperparameters, command: str) -> dict[st
             keep = hp.pool - new_x.shape[0]
             order = torch.randperm(pool_x.shape[0], generator=generator)[:keep]
             pool_x, pool_target = torch.cat([pool_x[order], new_x]), torch.cat([pool_target[order], new_t])
-        fraction = it / max(1, hp.iterations - 1)
+        phase_length = hp.bc_iterations if apg < 0 else hp.iterations
+        fraction = (it if apg < 0 else apg) / max(1, phase_length - 1)
         lr = hp.learning_rate * (hp.final_learning_rate / hp.learning_rate) ** fraction
         for group in optimizer.param_groups:
             group["lr"] = lr
-        index = torch.randint(0, pool_x.shape[0], (hp.batch,), generator=generator)
-        x, target = pool_x[index], pool_target[index]
-        action = deterministic_action(model, cycle.observation(x, target))
-        end, torques, _ = cycle.run(x, target, action, hp.train_substeps)
-        distance = cycle.distance(end, target)
-        torque_excess = torch.relu(torques.abs() / cycle.torque_limit - hp.torque_margin)
-        action_excess = torch.relu(action.abs() - 1.0)
-        loss = (
-            torch.log(distance + hp.floor).mean()
-            + hp.torque_weight * (torque_excess**2).mean(dim=1).mean()
-            + hp.action_weight * (action_excess**2).sum(dim=1).mean()
-        )
+        imitation = torch.zeros((), dtype=torch.float64)
+        if state["labels"]:
+            labelled = torch.randint(0, label_x.shape[0], (hp.batch,), generator=generator)
+            predicted = deterministic_action(model, cycle.observation(label_x[labelled], label_target[labelled]))
+            imitation = ((predicted - label_v[labelled]) ** 2).sum(dim=1).mean()
+        if apg < 0:
+            loss = imitation
+        else:
+            index = torch.randint(0, pool_x.shape[0], (hp.batch,), generator=generator)
+            x, target = pool_x[index], pool_target[index]
+            action = deterministic_action(model, cycle.observation(x, target))
+            end, torques, _ = cycle.run(x, target, action, hp.train_substeps)
+            distance = cycle.distance(end, target)
+            torque_excess = torch.relu(torques.abs() / cycle.torque_limit - hp.torque_margin)
+            action_excess = torch.relu(action.abs() - 1.0)
+            anchor = hp.anchor_weight * max(0.0, 1.0 - apg / max(1, hp.anchor_iterations))
+            loss = (
+                torch.log(distance + hp.floor).mean()
+                + hp.torque_weight * (torque_excess**2).mean(dim=1).mean()
+                + hp.action_weight * (action_excess**2).sum(dim=1).mean()
+                + anchor * imitation
+            )
+            state["cycles"] += hp.batch
         optimizer.zero_grad()
         if torch.isfinite(loss):
             loss.backward()
             torch.nn.utils.clip_grad_norm_(parameters, hp.grad_clip)
             optimizer.step()
         losses.append(float(loss.detach()))
-        state["cycles"] += hp.batch
         state["iteration"] = it + 1
-        if state["iteration"] % hp.evaluate_every == 0 or state["iteration"] == hp.iterations:
+        if state["iteration"] % hp.evaluate_every == 0 or state["iteration"] == total:
             record(float(np.mean(losses[-hp.evaluate_every :])))
         if state["iteration"] % hp.checkpoint_every == 0:
             state["wall"], state["cpu"] = clock()
@@ -359,10 +451,17 @@ def train(seed: int, output: Path, hp: Hyperparameters, command: str) -> dict[st
         "env_id": "Underactuated2RCycle-v0",
         "env_kwargs": dict(ENV_KWARGS),
         "seed": seed,
-        "method": "analytic policy gradient through a differentiable rollout of the cycle, on-policy states",
+        "method": (
+            "behaviour cloning on expert labels, then analytic policy gradient through a differentiable"
+            " rollout of the cycle on on-policy states, anchored to the labels at first"
+            if hp.bc_iterations
+            else "analytic policy gradient through a differentiable rollout of the cycle, on-policy states"
+        ),
         "hyperparams": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(hp).items()},
         "budget": {
             "iterations": state["iteration"],
+            "expert_labels": state["labels"],
+            "label_tasks": hp.label_tasks,
             "simulated_cycles": state["cycles"],
             "env_steps": state["cycles"] * cycle.n,
             "wall_time_s": round(wall, 1),
@@ -374,25 +473,51 @@ def train(seed: int, output: Path, hp: Hyperparameters, command: str) -> dict[st
     }
     (output / "config.yml").write_text(yaml.safe_dump(config, sort_keys=False))
     checkpoint_path.unlink(missing_ok=True)
+    (output / "labels.npz").unlink(missing_ok=True)
     return config
+
+
+def _train_one(seed: int, output: Path, hp: Hyperparameters, command: str, threads: int) -> dict[str, Any]:
+    torch.set_num_threads(threads)
+    return train(seed, output, hp, command)
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--quick", action="store_true", help="smoke sizes into --output (default a scratch folder)")
-    parser.add_argument("--output", type=Path, default=None)
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0], help="training seeds, 0 to 99")
+    parser.add_argument("--jobs", type=int, default=1, help="seeds trained at once, one process each")
+    parser.add_argument(
+        "--quick", action="store_true", help="smoke sizes into --output-root (default a scratch folder)"
+    )
+    parser.add_argument("--output-root", type=Path, default=None, help="folder of the seed<k>/ folders")
     parser.add_argument("--iterations", type=int, default=None)
-    parser.add_argument("--threads", type=int, default=1, help="torch threads (1 lets two seeds share two cores)")
+    parser.add_argument("--bc", action="store_true", help="behaviour cloning on expert labels first, then anchored APG")
+    parser.add_argument("--threads", type=int, default=1, help="torch threads per seed")
     args = parser.parse_args(argv)
-    torch.set_num_threads(args.threads)
+    if args.jobs < 1:
+        parser.error(f"--jobs must be >= 1, got {args.jobs}")
     hp = Hyperparameters.quick() if args.quick else Hyperparameters()
+    if args.bc:
+        hp = (
+            replace(hp, **WITH_EXPERT_LABELS)
+            if not args.quick
+            else replace(hp, label_tasks=8, bc_iterations=5, anchor_weight=1.0)
+        )
     if args.iterations is not None:
         hp.iterations = args.iterations
-    output = args.output or (Path("/tmp/apg_quick") if args.quick else MODELS / "apg_cycle" / f"seed{args.seed}")
-    command = "python baselines/cycle_gradient.py " + " ".join(sys.argv[1:] if argv is None else argv)
-    config = train(args.seed, output, hp, command.strip())
-    print(yaml.safe_dump(config["final_dev"]), flush=True)
+    root = args.output_root or (Path("/tmp/apg_quick") if args.quick else MODELS / "apg_cycle")
+    command = ("python baselines/cycle_gradient.py " + " ".join(sys.argv[1:] if argv is None else argv)).strip()
+    jobs = [(seed, root / f"seed{seed}", hp, command, args.threads) for seed in args.seeds]
+    if args.jobs == 1:
+        configs = [_train_one(*job) for job in jobs]
+    else:
+        from concurrent.futures import ProcessPoolExecutor
+        from multiprocessing import get_context
+
+        with ProcessPoolExecutor(args.jobs, mp_context=get_context("spawn")) as pool:
+            configs = list(pool.map(_train_one, *zip(*jobs, strict=True)))
+    for seed, config in zip(args.seeds, configs, strict=True):
+        print(f"seed {seed}:", yaml.safe_dump(config["final_dev"]), flush=True)
     return 0
 
 

@@ -128,8 +128,8 @@ def test_a_short_training_lowers_the_loss_on_held_out_states_and_saves_a_loadabl
     from underactuated2r.envs.cycle import Underactuated2RCycleEnv
     from underactuated2r.evaluation.agents import CycleAgent, SB3Agent
 
-    hp = cg.Hyperparameters(batch=64, iterations=40, pool=2000, refresh_every=20, refresh_tasks=16,
-                            dev_tasks=4, evaluate_every=20, checkpoint_every=20, learning_rate=1e-3)  # fmt: skip
+    hp = cg.Hyperparameters(batch=64, iterations=30, pool=2000, refresh_every=15, refresh_tasks=16,
+                            dev_tasks=4, evaluate_every=30, checkpoint_every=15, learning_rate=1e-3)  # fmt: skip
     x, target = cg.tasks_tensor(128, 9999)
 
     cycle = cg.TorchCycle(Underactuated2RCycleEnv(**cg.ENV_KWARGS))
@@ -153,3 +153,14 @@ def test_a_short_training_lowers_the_loss_on_held_out_states_and_saves_a_loadabl
     obs, _ = env.reset(seed=0)
     action, _ = agent.predict(obs, episode_start=np.array([True]))
     assert action.shape == (1,) and env.action_space.contains(action)
+
+    # SB3 fine-tuning from these weights keeps the network and the action parameterisation
+    import finetune_cycle
+
+    tuned = finetune_cycle.finetune(tmp_path, tmp_path / "tuned", finetune_cycle.FineTuning.quick(), 0, "test")
+    assert tuned["budget"]["env_steps"] > config["budget"]["env_steps"]
+    assert tuned["env_kwargs"]["joint1_to_target"] is True
+    loaded = SB3Agent.load(tmp_path / "tuned")
+    assert isinstance(loaded, CycleAgent)
+    features = loaded.model.policy.features_extractor
+    assert type(features).__name__ == "SteeringFeatures"

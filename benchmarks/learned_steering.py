@@ -1,0 +1,224 @@
+"""Learned iterative steering: the cycle-gradient agents on the evaluation suite, and the measurements that explain them.
+
+    python benchmarks/learned_steering.py            # every baselines/models/apg_cycle/seed*/
+    python benchmarks/learned_steering.py --quick    # 5 tasks, 50 states: a smoke run
+
+1. Every committed ``apg_cycle`` seed, loaded with ``SB3Agent.load`` and run on
+   ``Underactuated2R-v0`` by ``evaluate_policy`` on ``random_suite(100, seed=10000)``:
+   success and median convergence time at the four tolerances of ``baselines/compare.py``.
+2. **One-cycle contraction by error size.** From rest tasks of the default distribution
+   (development seed 7777) with both errors multiplied by a factor, the ratio of the
+   cycle-end distance to the start distance, ``d = sqrt(e1^2 + e2^2 + (w dtheta)^2)``,
+   under each trained policy. Iterating the cycle converges only where the ratio is
+   below 1 at every size down to the tolerance.
+3. **The expert's maneuver against the error.** The size ``|v|`` of the expert's
+   one-cycle solution (in the policy's action coordinates) at the same shrunk tasks: the
+   arm is not small-time locally controllable, so a small error can need a full-size
+   maneuver, and a continuous policy must land such a maneuver precisely.
+4. **Local descent per state.** Adam on the action of each state alone (no network), from
+   the zero action, on the same loss as training: how far gradients reach without a good
+   initial maneuver.
+
+Writes ``benchmarks/results/learned_steering.{md,json}``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "baselines"))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+import cycle_gradient as cg  # noqa: E402  (baselines/cycle_gradient.py)
+import imitation  # noqa: E402  (baselines/imitation.py: the tolerance table and the expert as a teacher)
+
+from underactuated2r.envs.cycle import Underactuated2RCycleEnv  # noqa: E402
+from underactuated2r.evaluation import EVALUATION_SEED  # noqa: E402
+from underactuated2r.evaluation.agents import SB3Agent  # noqa: E402
+
+from common import write_results  # noqa: E402
+
+AGENTS = ROOT / "baselines" / "models" / "apg_cycle"
+SCALES = (1.0, 0.3, 0.1, 0.03, 0.01)
+ANALYSIS_SEED = 7777
+
+
+def shrunk_tasks(n: int, scale: float) -> tuple[torch.Tensor, torch.Tensor]:
+    x, target = cg.tasks_tensor(n, ANALYSIS_SEED)
+    x[:, :2] = target - scale * cg.wrap(target - x[:, :2])
+    return x, target
+
+
+def contraction(folder: Path, n: int) -> list[dict[str, float]]:
+    agent = SB3Agent.load(folder)
+    cycle = cg.TorchCycle(Underactuated2RCycleEnv(**agent.cycle_env_kwargs))
+    rows = []
+    for scale in SCALES:
+        x, target = shrunk_tasks(n, scale)
+        with torch.no_grad():
+            action = cg.deterministic_action(agent.model, cycle.observation(x, target))
+            end, _, _ = cycle.run(x, target, action, substeps=8, exact=True)
+        ratio = (cycle.distance(end, target) / cycle.distance(x, target)).numpy()
+        rows.append({
+            "scale": scale,
+            "start_distance_median": float(cycle.distance(x, target).median()),
+            "ratio_p10": float(np.quantile(ratio, 0.1)),
+            "ratio_median": float(np.median(ratio)),
+            "ratio_p90": float(np.quantile(ratio, 0.9)),
+            "fraction_below_half": float(np.mean(ratio < 0.5)),
+            "action_norm_median": float(action.norm(dim=1).median()),
+        })  # fmt: skip
+    return rows
+
+
+def expert_maneuvers(n: int) -> list[dict[str, float]]:
+    cycle = cg.TorchCycle(Underactuated2RCycleEnv(**cg.ENV_KWARGS))
+    teacher = imitation.Teacher()
+    import gymnasium as gym
+
+    env = gym.make("Underactuated2R-v0")
+    rows = []
+    for scale in SCALES:
+        x, target = shrunk_tasks(n, scale)
+        labels = []
+        for i in range(n):
+            obs, _ = env.reset(options={"initial_state": x[i].tolist(), "target": target[i].tolist()})
+            label = teacher.expert_label(obs)
+            labels.append(np.full(8, np.nan) if label is None else label)
+        data = {"x": x, "target": target, "labels": torch.tensor(np.array(labels))}
+        keep = torch.isfinite(data["labels"]).all(dim=1)
+        v = cg.label_actions(cycle, {k: t[keep] for k, t in data.items()})
+        rows.append({
+            "scale": scale,
+            "labelled": int(keep.sum()),
+            "action_norm_median": float(v.norm(dim=1).median()),
+            "action_norm_p10": float(v.norm(dim=1).quantile(0.1)),
+        })  # fmt: skip
+    env.close()
+    return rows
+
+
+def local_descent(n: int, steps: int) -> dict[str, Any]:
+    cycle = cg.TorchCycle(Underactuated2RCycleEnv(**cg.ENV_KWARGS))
+    x, target = shrunk_tasks(n, 1.0)
+    action = torch.zeros(n, 6, dtype=torch.float64, requires_grad=True)
+    optimizer = torch.optim.Adam([action], lr=0.01)
+    hp = cg.Hyperparameters()
+    for _ in range(steps):
+        end, torques, _ = cycle.run(x, target, action, substeps=1)
+        excess = torch.relu(torques.abs() / cycle.torque_limit - hp.torque_margin)
+        loss = torch.log(cycle.distance(end, target) + hp.floor).sum() + hp.torque_weight * (excess**2).mean(1).sum()
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+    with torch.no_grad():
+        end, _, _ = cycle.run(x, target, action, substeps=8, exact=True)
+        d0, d1 = cycle.distance(x, target).numpy(), cycle.distance(end, target).numpy()
+    return {
+        "states": n,
+        "steps": steps,
+        "start_distance_median": float(np.median(d0)),
+        "end_distance_p10": float(np.quantile(d1, 0.1)),
+        "end_distance_median": float(np.median(d1)),
+        "end_distance_p90": float(np.quantile(d1, 0.9)),
+        "fraction_below_0.01": float(np.mean(d1 < 0.01)),
+    }
+
+
+def markdown(data: dict[str, Any], command: str) -> str:
+    lines = [
+        "# Learned iterative steering (cycle-level agents trained through the differentiable cycle)",
+        "",
+        f"`{command}`. Agents: `baselines/models/apg_cycle/seed*/` (`python baselines/cycle_gradient.py --seed k`),",
+        f"loaded with `SB3Agent.load` and run on `Underactuated2R-v0` on `random_suite({data['n_tasks']}, "
+        f"seed={EVALUATION_SEED})` (10 s).",
+        "",
+        "## Success at each tolerance",
+        "",
+        "| seed | "
+        + " | ".join(f"{p:g} rad, {v:g} rad/s" for p, v in imitation.TOLERANCES)
+        + " | median final error (rad) |",
+        "|---|" + "---:|" * (len(imitation.TOLERANCES) + 1),
+    ]
+    for seed, row in data["evaluation"].items():
+        cells = [f"{100 * t['success_rate']:.0f} %" for t in row["tolerances"]]
+        lines.append(f"| {seed} | " + " | ".join(cells) + f" | {row['final_error_median']:.3g} |")
+    if data["evaluation"]:
+        start = next(iter(data["evaluation"].values()))["start_error_median"]
+        lines += ["", f"Median start error: {start:.3g} rad."]
+    lines += [
+        "",
+        "## One-cycle contraction by error size",
+        "",
+        f"{data['contraction_states']} rest tasks per size (development seed {ANALYSIS_SEED}), errors times the factor;"
+        " ratio = cycle-end distance / start distance.",
+        "",
+        "| seed | error factor | start distance (median) | ratio p10 / median / p90 | ratio < 0.5 | median action norm |",
+        "|---|---:|---:|---:|---:|---:|",
+    ]
+    for seed, rows in data["contraction"].items():
+        for r in rows:
+            lines.append(
+                f"| {seed} | {r['scale']:g} | {r['start_distance_median']:.3g} | {r['ratio_p10']:.2f} / "
+                f"{r['ratio_median']:.2f} / {r['ratio_p90']:.2f} | {100 * r['fraction_below_half']:.0f} % "
+                f"| {r['action_norm_median']:.3f} |"
+            )
+    lines += [
+        "",
+        "## The expert's maneuver against the error",
+        "",
+        "The expert's one-cycle solution at the same tasks, as an action of the policy (its null-space part).",
+        "",
+        "| error factor | labelled | median action norm | p10 action norm |",
+        "|---:|---:|---:|---:|",
+    ]
+    for r in data["expert"]:
+        lines.append(
+            f"| {r['scale']:g} | {r['labelled']} | {r['action_norm_median']:.3f} | {r['action_norm_p10']:.3f} |"
+        )
+    d = data["local_descent"]
+    lines += [
+        "",
+        "## Local descent per state",
+        "",
+        f"Adam on each state's own action ({d['states']} rest tasks, {d['steps']} steps from the zero action, the"
+        " training loss): median start distance"
+        f" {d['start_distance_median']:.3g}; end distance p10 / median / p90 {d['end_distance_p10']:.3g} /"
+        f" {d['end_distance_median']:.3g} / {d['end_distance_p90']:.3g}; below 0.01: {100 * d['fraction_below_0.01']:.0f} %.",
+    ]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="5 tasks, 50 states, 20 descent steps (smoke run)")
+    parser.add_argument("--agents", type=Path, default=AGENTS, help="folder of seed*/ agent folders")
+    parser.add_argument("--name", default="learned_steering", help="results file stem")
+    args = parser.parse_args(argv)
+    torch.set_num_threads(1)
+    n_tasks, n_states, labels, descent = (5, 50, 5, 20) if args.quick else (100, 1000, 100, 300)
+    folders = sorted(p for p in args.agents.glob("seed*") if (p / "model.zip").is_file())
+    command = " ".join(["python benchmarks/learned_steering.py", *(sys.argv[1:] if argv is None else argv)])
+    data: dict[str, Any] = {
+        "command": command,
+        "n_tasks": n_tasks,
+        "contraction_states": n_states,
+        "evaluation": {p.name: imitation.tolerance_table(p, n_tasks) for p in folders},
+        "contraction": {p.name: contraction(p, n_states) for p in folders},
+        "expert": expert_maneuvers(labels),
+        "local_descent": local_descent(n_states // 4 if not args.quick else 8, descent),
+    }
+    write_results(args.name, markdown(data, command), data)
+    print(markdown(data, command))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
