@@ -54,7 +54,9 @@ nav:
   - Expert: expert.md
   - Paper reproduction: paper-reproduction.md
   - RL baselines: rl-baselines.md
+  - Scaling: scaling.md
   - Imitation: imitation.md
+  - Learned steering: learned-steering.md
   - Robustness: robustness.md
   - Physical limit: physical-limit.md
   - Performance: performance.md

@@ -2,6 +2,7 @@
 
     python baselines/compare.py                 # from the committed models; regenerates table and figures
     python baselines/compare.py --quick         # one task per suite, for a smoke run
+    python baselines/compare.py --executor ray  # the episodes on a Ray cluster (--workers N: local processes)
 
 Every policy runs through ``underactuated2r.evaluation.evaluate_policy`` on identical
 suites: the paper's three cases and ``random_suite(100, seed=10_000)``, whose seeds are
@@ -45,6 +46,12 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from underactuated2r.evaluation import EVALUATION_SEED, EvaluationResult, evaluate_policy, paper_cases, random_suite  # noqa: E402
 from underactuated2r.evaluation.agents import SB3Agent  # noqa: E402
+from underactuated2r.evaluation.executors import (  # noqa: E402
+    Executor,
+    add_executor_arguments,
+    describe_executor,
+    executor_from_options,
+)
 from underactuated2r.metrics import convergence_time, inside_tolerance  # noqa: E402
 from underactuated2r.tasks import Task  # noqa: E402
 
@@ -175,9 +182,12 @@ def score(
     suite: str,
     tasks: list[Task],
     max_steps: int | None = None,
+    executor: Executor = None,
 ) -> dict[str, Any]:
     """One (policy, seed, suite) row: the harness's summary, behaviour, tolerances, budget and the episodes."""
-    result = evaluate_policy(policy, tasks, env_id=env_id, max_steps=max_steps, keep_trajectories=True)
+    result = evaluate_policy(
+        policy, tasks, env_id=env_id, max_steps=max_steps, keep_trajectories=True, executor=executor
+    )
     per_episode = episodes(result)
     row = {"policy": name, "algo": algo, "seed": seed, "suite": suite, **result.summary, **behaviour(result)}
     row.update(tolerance_summary(per_episode))
@@ -186,7 +196,7 @@ def score(
     return row
 
 
-def run(quick: bool) -> list[dict[str, Any]]:
+def run(quick: bool, executor: Executor = None) -> list[dict[str, Any]]:
     suites = {"paper": paper_cases(), "random100": random_suite(100, seed=EVALUATION_SEED)}
     if quick:
         suites = {name: tasks[:1] for name, tasks in suites.items()}
@@ -200,7 +210,7 @@ def run(quick: bool) -> list[dict[str, Any]]:
         entries.append((f"{algo}", algo, seed, agent, agent.env_id, agent.config.get("budget", {})))
     for name, algo, seed, policy, env_id, budget in entries:
         for suite, tasks in suites.items():
-            row = score(name, algo, seed, policy, env_id, budget, suite, tasks, max_steps)
+            row = score(name, algo, seed, policy, env_id, budget, suite, tasks, max_steps, executor)
             rows.append(row)
             print(f"{name:>22} seed {seed!s:>2} {suite:>9}: success {row['success_rate']:.2f}", flush=True)
     return rows
@@ -554,8 +564,10 @@ def main(argv: list[str] | None = None) -> int:
         help=f"one task per suite, 100 steps, {QUICK_BOOTSTRAP_REPS} bootstrap resamples (smoke run)",
     )
     parser.add_argument("--name", default="comparison", help="result file stem under benchmarks/results/")
+    add_executor_arguments(parser)
     args = parser.parse_args(argv)
-    rows = run(args.quick)
+    executor = executor_from_options(args.executor, args.workers)
+    rows = run(args.quick, executor)
     RESULTS.mkdir(parents=True, exist_ok=True)
     with (RESULTS / f"{args.name}.csv").open("w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=list(COLUMNS), extrasaction="ignore")
@@ -582,6 +594,7 @@ def main(argv: list[str] | None = None) -> int:
             "configs": {
                 f"{a}/seed{s}": yaml.safe_load((f / "config.yml").read_text()) for a, s, f in discover_agents()
             },
+            "executor": describe_executor(executor),
         },
         folder=RESULTS,
     )

@@ -4,6 +4,7 @@ Usage::
 
     .venv/bin/python benchmarks/expert.py            # full size: 200 random, 100 mismatch tasks
     .venv/bin/python benchmarks/expert.py --quick    # 20 and 10 tasks
+    .venv/bin/python benchmarks/expert.py --workers 2   # the episodes on 2 local processes (--executor ray: Ray)
 
 Writes to ``benchmarks/results/``: ``expert.md`` (summary), ``expert.csv`` (paper cases and
 random suite), ``expert_mismatch.csv`` (identification on and off), ``planner.csv`` (one row
@@ -26,6 +27,7 @@ import numpy as np
 import underactuated2r  # noqa: F401  (registers the env)
 from underactuated2r import ENV_ID, SteeringExpert, model
 from underactuated2r.evaluation import EvaluationResult, evaluate_policy
+from underactuated2r.evaluation.executors import add_executor_arguments, describe_executor, executor_from_options
 from underactuated2r.model import ArmParameters
 from underactuated2r.plotting import plot_trajectory
 from underactuated2r.tasks import EVALUATION_SEED, Task, paper_cases, random_suite
@@ -90,7 +92,9 @@ def main() -> None:
     parser.add_argument("--n-random", type=int, default=200)
     parser.add_argument("--n-mismatch", type=int, default=100)
     parser.add_argument("--out", type=Path, default=RESULTS)
+    add_executor_arguments(parser)
     args = parser.parse_args()
+    executor = executor_from_options(args.executor, args.workers)
     n_random, n_mismatch = (20, 10) if args.quick else (args.n_random, args.n_mismatch)
     args.out.mkdir(parents=True, exist_ok=True)
     meta = machine_record()
@@ -100,20 +104,24 @@ def main() -> None:
     warm_up_planner()
 
     # (a) paper cases, exact model, with trajectories; eta = 0.5 for comparison.
-    paper = evaluate_policy(expert_factory(), paper_cases(), keep_trajectories=True)
-    paper_eta = evaluate_policy(expert_factory(eta=0.5), paper_cases())
+    paper = evaluate_policy(expert_factory(), paper_cases(), keep_trajectories=True, executor=executor)
+    paper_eta = evaluate_policy(expert_factory(eta=0.5), paper_cases(), executor=executor)
     for i, rec in enumerate(paper.records, start=1):
         plot_case(rec, args.out / f"expert_case{i}.png", f"SteeringExpert, paper case {i}: {rec.task.name}")
 
     # (b) random suite, exact model.
     suite = random_suite(n_random, EVALUATION_SEED)
-    exact = evaluate_policy(expert_factory(), suite, progress=progress)
+    exact = evaluate_policy(expert_factory(), suite, progress=progress, executor=executor)
 
     # (c) mismatch, identification on / off, same plants.
     mis_tasks = random_suite(n_mismatch, EVALUATION_SEED + 1)
     plants = mismatch_factory(EVALUATION_SEED + 2)
-    mis_on = evaluate_policy(expert_factory(identify=True), mis_tasks, env_factory=plants, progress=progress)
-    mis_off = evaluate_policy(expert_factory(identify=False), mis_tasks, env_factory=plants, progress=progress)
+    mis_on = evaluate_policy(
+        expert_factory(identify=True), mis_tasks, env_factory=plants, progress=progress, executor=executor
+    )
+    mis_off = evaluate_policy(
+        expert_factory(identify=False), mis_tasks, env_factory=plants, progress=progress, executor=executor
+    )
 
     # Files.
     rows = [{"suite": "paper", **r} for r in paper.rows()] + [{"suite": "random", **r} for r in exact.rows()]
@@ -139,6 +147,12 @@ def main() -> None:
     via = np.array([c["via"] for c in cycles], dtype=bool)
     clipped = sum(r.diagnostics.get("clipped_steps", 0) for res in (paper, exact, mis_on, mis_off) for r in res.records)
     elapsed = time.perf_counter() - started
+    ran_on = describe_executor(executor)
+    where = (
+        f"one process; batch kernels split over up to {model.worker_threads()} threads"
+        if executor is None
+        else f"{ran_on['workers']} worker processes ({ran_on['executor']}), one batch thread each"
+    )
 
     def summary_line(name: str, res: EvaluationResult) -> str:
         s = res.summary
@@ -151,7 +165,8 @@ def main() -> None:
     lines = [
         "# SteeringExpert benchmark",
         "",
-        f"- wall time: {elapsed:.0f} s (machine and git commit at the end)",
+        f"- wall time: {elapsed:.0f} s (machine and git commit at the end); executor: {ran_on['executor']}"
+        f" ({ran_on['workers']} worker{'s' if ran_on['workers'] != 1 else ''})",
         "- env defaults: dt = 0.01 s, 8 RK4 substeps, torque limit 5 N m, 10 s episodes; expert defaults "
         "(T = 1 s, eta = 0, 8 Legendre terms).",
         "",
@@ -186,7 +201,7 @@ def main() -> None:
         f"- cycles planned: {solve.size}; solver success per cycle: {solved.mean():.3f} "
         f"(of which via an intermediate target: {via.mean():.3f})",
         f"- planning time: median {np.median(solve):.1f} ms, p95 {np.percentile(solve, 95):.1f} ms, "
-        f"max {np.max(solve):.1f} ms (one process; batch kernels split over up to {model.worker_threads()} threads; see the machine record below)",
+        f"max {np.max(solve):.1f} ms ({where}; see the machine record below)",
         f"- control steps with the torque clipped: {clipped}",
         "",
         "Convergence time is the shared metric: the first time after which the state stays inside "
@@ -195,7 +210,8 @@ def main() -> None:
     ]
     summaries = {"paper": paper.summary, "random": exact.summary, "mismatch_on": mis_on.summary}
     summaries["mismatch_off"] = mis_off.summary
-    md_path, _ = write_results("expert", "\n".join(lines), {"summaries": summaries, "paper": paper.rows()}, args.out)
+    data = {"summaries": summaries, "paper": paper.rows(), "executor": ran_on, "wall_s": elapsed}
+    md_path, _ = write_results("expert", "\n".join(lines), data, args.out)
     print(md_path.read_text())
 
 

@@ -4,6 +4,7 @@ Usage::
 
     .venv/bin/python benchmarks/limit.py            # 3 paper cases + 30 random tasks; MPC on 3 + 10
     .venv/bin/python benchmarks/limit.py --quick    # 3 paper cases + 5 random tasks; MPC on 3 + 2
+    .venv/bin/python benchmarks/limit.py --workers 2   # the episodes on 2 local processes (--executor ray: Ray)
 
 Writes ``benchmarks/results/limit.md``, ``limit.json`` and ``limit.csv`` (one row per
 task). Default env (torque limit 5 N m, dt = 0.01 s, 8 RK4 substeps). Evaluation seed 10_000.
@@ -26,6 +27,12 @@ from underactuated2r import SteeringExpert
 from underactuated2r.control.mpc import MPCController
 from underactuated2r.control.trajopt import TimeOptimalPlanner, replay
 from underactuated2r.evaluation import evaluate_policy
+from underactuated2r.evaluation.executors import (
+    Executor,
+    add_executor_arguments,
+    describe_executor,
+    executor_from_options,
+)
 from underactuated2r.tasks import EVALUATION_SEED, paper_cases, random_suite
 
 from common import RESULTS, write_results  # benchmarks/common.py: the script's own folder is on sys.path
@@ -39,7 +46,7 @@ def fmt(value: Any, digits: int = 3) -> str:
     return str(value)
 
 
-def best_rl_agent(tasks: list) -> tuple[str, dict[int, float]] | None:
+def best_rl_agent(tasks: list, executor: Executor = None) -> tuple[str, dict[int, float]] | None:
     """The best saved agent (highest success, then lowest median convergence time) or None."""
     paths = sorted(glob.glob(str(Path(__file__).resolve().parents[1] / "baselines/models/*/seed*/model.zip")))
     if not paths:
@@ -49,7 +56,7 @@ def best_rl_agent(tasks: list) -> tuple[str, dict[int, float]] | None:
     best = None
     for path in paths:
         agent = SB3Agent.load(path)
-        result = evaluate_policy(agent, tasks, agent.env_kwargs, env_id=agent.env_id)
+        result = evaluate_policy(agent, tasks, agent.env_kwargs, env_id=agent.env_id, executor=executor)
         s = result.summary
         key = (-s["success_rate"], s["convergence_time_median"] if s["success_rate"] > 0 else math.inf)
         times = {i: r.metrics.convergence_time for i, r in enumerate(result.records)}
@@ -64,7 +71,9 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="5 random tasks, MPC on 3 + 2")
     parser.add_argument("--n-random", type=int, default=None)
     parser.add_argument("--n-mpc-random", type=int, default=None)
+    add_executor_arguments(parser)
     args = parser.parse_args()
+    executor = executor_from_options(args.executor, args.workers)
     n_random = args.n_random or (5 if args.quick else 30)
     n_mpc = args.n_mpc_random if args.n_mpc_random is not None else (2 if args.quick else 10)
     tasks = paper_cases() + random_suite(n_random, EVALUATION_SEED)
@@ -106,7 +115,7 @@ def main() -> None:
         print(f"[{i + 1}/{len(tasks)}] {task.name}: T* = {r.T_star:.3f} s ({r.status}), replay {r.T_replay:.2f} s")
 
     # ---- the expert on the same tasks
-    expert = evaluate_policy(SteeringExpert.from_env, tasks)
+    expert = evaluate_policy(SteeringExpert.from_env, tasks, executor=executor)
     for row, rec in zip(rows, expert.records, strict=True):
         row["expert_convergence_time"] = rec.metrics.convergence_time
         row["expert_success"] = rec.metrics.success
@@ -116,7 +125,7 @@ def main() -> None:
 
     # ---- MPC on a subset (it is slow)
     mpc_idx = list(range(3)) + list(range(3, 3 + min(n_mpc, n_random)))
-    mpc = evaluate_policy(MPCController.from_env, [tasks[i] for i in mpc_idx])
+    mpc = evaluate_policy(MPCController.from_env, [tasks[i] for i in mpc_idx], executor=executor)
     all_solves: list[float] = []
     first_plans: list[float] = []
     statuses: dict[str, int] = {}
@@ -140,7 +149,7 @@ def main() -> None:
         )
     print("mpc done")
 
-    rl = best_rl_agent(tasks)
+    rl = best_rl_agent(tasks, executor)
     if rl is not None:
         for i, t in rl[1].items():
             rows[i]["rl_convergence_time"] = t
@@ -260,6 +269,7 @@ def main() -> None:
         "which the state stays inside |e| ≤ 0.01 rad, |θ̇| ≤ 0.05 rad/s to the end of the 10 s episode).",
     ]
     data = {"rows": rows, "mpc_solve_times": all_solves, "mpc_statuses": statuses, "wall_s": wall}
+    data["executor"] = describe_executor(executor)
     md_path, _ = write_results("limit", "\n".join(md), data)
     print(md_path.read_text())
 

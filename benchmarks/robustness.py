@@ -4,6 +4,7 @@ Usage::
 
     .venv/bin/python benchmarks/robustness.py            # full grids, 3 paper cases + 7 random tasks
     .venv/bin/python benchmarks/robustness.py --quick    # grid end points only, 3 paper cases + 2 random tasks
+    .venv/bin/python benchmarks/robustness.py --executor ray   # each grid point's episodes on a Ray cluster
 
 For every category (model mismatch in m2, l1, lc2 and I2; measurement noise; torque
 noise; actuator lag; action and observation delay; an impulse on the passive joint after
@@ -47,6 +48,12 @@ from underactuated2r import ENV_ID, GOAL_ENV_ID, SteeringExpert
 from underactuated2r.control import PaperSchemeController
 from underactuated2r.envs.perturbations import apply_perturbations
 from underactuated2r.evaluation import evaluate_policy
+from underactuated2r.evaluation.executors import (
+    Executor,
+    add_executor_arguments,
+    describe_executor,
+    executor_from_options,
+)
 from underactuated2r.model import ArmParameters
 from underactuated2r.tasks import EVALUATION_SEED, Task, paper_cases, random_suite
 
@@ -224,10 +231,14 @@ def nominal_residual(agent: Any) -> Callable[[gym.Env], Any]:
 # ------------------------------------------------------------------------------ running
 
 
-def evaluate_point(policy: Any, point: Point, tasks: Sequence[Task], seed: int = EVALUATION_SEED) -> dict[str, float]:
+def evaluate_point(
+    policy: Any, point: Point, tasks: Sequence[Task], seed: int = EVALUATION_SEED, executor: Executor = None
+) -> dict[str, float]:
     started = time.perf_counter()
     env_id = getattr(policy, "env_id", ENV_ID)  # a HER agent runs on the goal-conditioned twin of the env
-    result = evaluate_policy(policy, tasks, env_factory=lambda i, task: point.make_env(env_id), seed=seed)
+    result = evaluate_policy(
+        policy, tasks, env_factory=lambda i, task: point.make_env(env_id), seed=seed, executor=executor
+    )
     summary = result.summary
     return {
         "success": summary["success_rate"],
@@ -238,7 +249,11 @@ def evaluate_point(policy: Any, point: Point, tasks: Sequence[Task], seed: int =
 
 
 def run(
-    cats: Sequence[Category], tasks: Sequence[Task], policies: dict[str, Any], progress: bool = True
+    cats: Sequence[Category],
+    tasks: Sequence[Task],
+    policies: dict[str, Any],
+    progress: bool = True,
+    executor: Executor = None,
 ) -> list[dict[str, Any]]:
     """One row per (controller, category, grid value). The nominal point is run once per controller and shared."""
     rows: list[dict[str, Any]] = []
@@ -250,7 +265,7 @@ def run(
                 if point.nominal and nominal is not None:
                     metrics = dict(nominal, wall_s=0.0)
                 else:
-                    metrics = evaluate_point(policy, point, tasks)
+                    metrics = evaluate_point(policy, point, tasks, executor=executor)
                     if point.nominal:
                         nominal = metrics
                 rows.append({"controller": name, "category": cat.name, "value": value, "n": len(tasks), **metrics})
@@ -284,7 +299,14 @@ def fmt(v: float, spec: str) -> str:
 
 
 def markdown(
-    rows: list[dict[str, Any]], cats: Sequence[Category], tasks: Sequence[Task], wall: float, cpu: float, quick: bool
+    rows: list[dict[str, Any]],
+    cats: Sequence[Category],
+    tasks: Sequence[Task],
+    wall: float,
+    cpu: float,
+    quick: bool,
+    executor: dict[str, Any] | None = None,
+    serial_wall: float | None = None,
 ) -> str:
     names = list(dict.fromkeys(r["controller"] for r in rows))
     score = scores(rows)
@@ -296,7 +318,7 @@ def markdown(
         + f"), 10 s episodes, episode i reset with seed {EVALUATION_SEED} + i (which also seeds the noise)."
         f" Success: |e| ≤ 0.01 rad and |θ̇| ≤ 0.05 rad/s held to the end. Controllers keep the nominal model."
         f" Wall time {wall / 60:.1f} min, CPU time {cpu / 60:.1f} min{' (--quick)' if quick else ''}"
-        " (one process; the machine is shared, so wall time depends on its load).",
+        f" ({executor_text(executor, serial_wall)}; the machine is shared, so wall time depends on its load).",
         "",
         "## Robustness score (mean over categories of the mean success over each grid)",
         "",
@@ -323,6 +345,34 @@ def markdown(
         lines.append("")
     lines += ["Plot: `robustness.png` (success fraction against each grid, one line per controller)."]
     return "\n".join(lines)
+
+
+def executor_text(executor: dict[str, Any] | None, serial_wall: float | None = None) -> str:
+    """Where the episodes ran, and the serial wall time of the same benchmark when it is known."""
+    if executor is None or executor["executor"] == "serial":
+        return "one process"
+    where = (
+        f"{executor['workers']} local processes"
+        if executor["executor"] == "processes"
+        else f"Ray, {executor['workers']} CPUs on {executor['nodes']} node(s); CPU time is the driver's only"
+    )
+    if serial_wall:
+        where += f"; the serial run took {serial_wall / 60:.1f} min"
+    return where
+
+
+def serial_wall_time(path: Path, tasks: Sequence[Task], rows: Sequence[dict[str, Any]]) -> float | None:
+    """The wall time of a serial run of the same grids and suite in ``path``, the reference of a parallel run."""
+    if not path.is_file():
+        return None
+    previous = json.loads(path.read_text())
+    serial = previous.get("executor", {"executor": "serial"})["executor"] == "serial"
+    grid = {(r["controller"], r["category"], r["value"]) for r in rows}
+    same = (
+        previous.get("tasks") == [t.name for t in tasks]
+        and {(r["controller"], r["category"], r["value"]) for r in previous.get("rows", [])} == grid
+    )
+    return float(previous["wall_s"]) if serial and same and "wall_s" in previous else None
 
 
 def plot(rows: list[dict[str, Any]], cats: Sequence[Category], path: Path) -> None:
@@ -372,7 +422,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         action="store_true",
         help="keep the other controllers' rows of results/robustness.json (same grids and suite) and replace these",
     )
+    add_executor_arguments(parser)
     args = parser.parse_args(argv)
+    executor = executor_from_options(args.executor, args.workers)
     n_random = args.n_random if args.n_random is not None else (2 if args.quick else 7)
     cats, tasks = categories(args.quick), suite(n_random)
     RESULTS.mkdir(parents=True, exist_ok=True)
@@ -382,11 +434,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     started, cpu_started = time.perf_counter(), time.process_time()
     rows: list[dict[str, Any]] = []
     for name, policy in policies.items():
-        rows += run(cats, tasks, {name: policy})
+        rows += run(cats, tasks, {name: policy}, executor=executor)
         # Saved after every controller, so an interrupted run keeps what it has measured.
         (RESULTS / "robustness_partial.json").write_text(json.dumps(rows, indent=1, default=float))
     wall, cpu = time.perf_counter() - started, time.process_time() - cpu_started
     (RESULTS / "robustness_partial.json").unlink(missing_ok=True)
+    ran_on = describe_executor(executor)
+    serial_wall = (
+        None if executor is None or args.append else serial_wall_time(RESULTS / "robustness.json", tasks, rows)
+    )
     if args.append and (RESULTS / "robustness.json").is_file():
         previous = json.loads((RESULTS / "robustness.json").read_text())
         if previous.get("tasks") != [t.name for t in tasks]:
@@ -401,8 +457,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     plot(rows, cats, RESULTS / "robustness.png")
     write_results(
         "robustness",
-        markdown(rows, cats, tasks, wall, cpu, args.quick),
-        {"rows": rows, "scores": scores(rows), "tasks": [t.name for t in tasks], "wall_s": wall, "cpu_s": cpu},
+        markdown(rows, cats, tasks, wall, cpu, args.quick, ran_on, serial_wall),
+        {
+            "rows": rows,
+            "scores": scores(rows),
+            "tasks": [t.name for t in tasks],
+            "wall_s": wall,
+            "cpu_s": cpu,
+            "executor": ran_on,
+            "serial_wall_s": serial_wall,
+        },
     )
     print(f"wrote {RESULTS / 'robustness.md'} ({wall:.0f} s)")
     return 0

@@ -69,4 +69,6 @@ def resolve_policy(policy: str | Path, coefficients: str = "printed") -> PolicyS
         raise
     except Exception as exc:  # a corrupt zip or an unknown algorithm: still a bad --policy
         raise ValueError(f"policy {policy}: not a loadable SB3 agent ({type(exc).__name__}: {exc})") from exc
-    return PolicySource(f"sb3:{path}", lambda env: agent, env_id=agent.env_id, env_kwargs=agent.env_kwargs)
+    # A residual agent is itself the factory: it builds its expert on each env.
+    build = agent if callable(agent) else lambda env: agent
+    return PolicySource(f"sb3:{path}", build, env_id=agent.env_id, env_kwargs=agent.env_kwargs)
