@@ -1,6 +1,6 @@
 """A cycle-level SB3 policy trained by gradients through a differentiable rollout of the steering cycle.
 
-    python baselines/cycle_gradient.py --seeds 0 1 2 3 4 --jobs 2   # the matrix: baselines/models/apg_cycle/seed<k>
+    python baselines/cycle_gradient.py --seeds 0 1 2 3 4 --jobs 3   # the matrix: baselines/models/apg_cycle/seed<k>
     python baselines/cycle_gradient.py --quick                      # smoke sizes, into a scratch folder
 
 The policy is the actor of an SB3 ``PPO("MlpPolicy", cycle_env)`` on
@@ -10,10 +10,10 @@ polynomial that steer the passive joint, while the env's fixed execution code ta
 joint 1 to its target at rest. Its features extractor, ``SteeringFeatures``, appends the
 error's direction and ``sqrt``/``log`` of its size to the 12 standard features.
 
-Training needs no teacher and no solver. Each iteration executes one cycle exactly as
-the env does (computed torque on the nominal model, held over each control step, RK4,
-torque clipped) in a torch float64 rollout, for a batch of cycle-start states, and
-descends the gradient of
+Training needs no teacher and no solver (``--bc`` adds a teacher, see below). Each
+iteration executes one cycle as the env does (computed torque on the nominal model, held
+over each control step, RK4, torque clipped) in a torch float64 rollout with one RK4
+substep, for a batch of cycle-start states, and descends the gradient of
 
     mean log(d_end + floor) + torque_weight * mean relu(|tau| / limit - margin)^2
                             + action_weight * mean relu(|action| - 1)^2,
@@ -23,11 +23,18 @@ pos_tol / vel_tol``, the cycle env's reward weight). The logarithm weighs halvin
 small error as much as halving a large one, which is what iterating the cycle needs.
 The states come from the task distribution (at rest) and, refreshed as training goes,
 from the cycle starts the current policy itself reaches in a 10-cycle episode
-(on-policy states, as in DAgger, with the objective instead of a teacher).
+(on-policy states, as in DAgger, with the objective instead of a teacher). Learning
+curves and the final agent run the env's exact execution (nominal plan, clipped plant,
+its 8 substeps).
+
+``--bc`` first regresses the policy on the expert's one-cycle solutions at rest tasks
+(``imitation.Teacher``, errors shrunk log-uniformly down to 0.003 of the distribution's),
+projected onto the action coordinates, then anchors the gradient phase to them with a
+weight that decays to zero.
 
 Tasks come from ``TaskDistribution`` with generators seeded below ``EVALUATION_SEED``
-(10 000); the learning curve uses ``random_suite(200, seed=1000)``. The run saves a
-checkpoint every ``--checkpoint-every`` iterations and resumes from the latest one.
+(10 000); the learning curve uses ``random_suite(200, seed=1000)``. Each seed saves a
+checkpoint every ``checkpoint_every`` iterations and a rerun resumes from it.
 The folder it writes is what ``SB3Agent.load`` loads: ``model.zip``, ``config.yml``
 (``level: cycle``), ``evaluations.csv``.
 """
@@ -59,8 +66,10 @@ ROOT = Path(__file__).resolve().parents[1]
 MODELS = ROOT / "baselines" / "models"
 ENV_KWARGS: dict[str, Any] = {"period": 1.0, "n_basis": 8, "coefficient_scale": 1500.0, "joint1_to_target": True}
 DEV_SUITE_SEED = 1000
-#: Seeds of the training-task generators: ``TASK_SEED_BASE + 100 * seed + refresh``, all below 10 000.
+#: Seeds of the training-task generators: ``TASK_SEED_BASE + 100 * seed + refresh % 100``, in [3000, 6000).
 TASK_SEED_BASE = 3000
+#: Training seeds are below this, so that task and label generators stay disjoint and below 10 000.
+MAX_SEEDS = 30
 CYCLES_PER_EPISODE = 10
 TOLERANCES = ((0.35, 1.0), (0.1, 0.2), (0.05, 0.1), (0.01, 0.05))
 
@@ -71,7 +80,7 @@ class Hyperparameters:
     learning_rate: float = 1e-3
     final_learning_rate: float = 5e-5
     batch: int = 256
-    iterations: int = 3000
+    iterations: int = 4500
     min_error_scale: float = 1.0
     label_tasks: int = 0
     bc_iterations: int = 0
@@ -239,6 +248,7 @@ def tasks_tensor(n: int, seed: int, min_scale: float = 1.0) -> tuple[torch.Tenso
     return x, target
 
 
+#: Seeds of the label generators: ``LABEL_SEED_BASE + 100 * seed + worker``, in [6000, 9000).
 LABEL_SEED_BASE = 6000
 
 
@@ -329,8 +339,10 @@ def git_commit() -> str:
 
 
 def train(seed: int, output: Path, hp: Hyperparameters, command: str) -> dict[str, Any]:
-    if not 0 <= seed < 100:
-        raise ValueError(f"seed must lie in [0, 100) so that task seeds stay below {EVALUATION_SEED}, got {seed}")
+    if not 0 <= seed < MAX_SEEDS:
+        raise ValueError(
+            f"seed must lie in [0, {MAX_SEEDS}) so that task seeds stay below {EVALUATION_SEED}, got {seed}"
+        )
     torch.manual_seed(seed)
     model, env = make_policy(seed, hp)
     cycle = TorchCycle(env)
@@ -484,7 +496,7 @@ def _train_one(seed: int, output: Path, hp: Hyperparameters, command: str, threa
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=int, nargs="+", default=[0], help="training seeds, 0 to 99")
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0], help=f"training seeds, 0 to {MAX_SEEDS - 1}")
     parser.add_argument("--jobs", type=int, default=1, help="seeds trained at once, one process each")
     parser.add_argument(
         "--quick", action="store_true", help="smoke sizes into --output-root (default a scratch folder)"

@@ -164,3 +164,13 @@ def test_a_short_training_lowers_the_loss_on_held_out_states_and_saves_a_loadabl
     assert isinstance(loaded, CycleAgent)
     features = loaded.model.policy.features_extractor
     assert type(features).__name__ == "SteeringFeatures"
+
+
+def test_a_seed_whose_task_generators_could_reach_the_evaluation_seeds_is_refused(tmp_path: Path) -> None:
+    import cycle_gradient as cg
+
+    top = cg.TASK_SEED_BASE + 100 * (cg.MAX_SEEDS - 1) + 99
+    assert top < cg.LABEL_SEED_BASE and cg.LABEL_SEED_BASE + 100 * (cg.MAX_SEEDS - 1) + 1 < cg.EVALUATION_SEED
+    with pytest.raises(ValueError, match="seed"):
+        cg.train(cg.MAX_SEEDS, tmp_path, cg.Hyperparameters.quick(), "test")
+    assert not any(tmp_path.iterdir())

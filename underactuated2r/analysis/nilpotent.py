@@ -1,4 +1,4 @@
-"""Nilpotent approximation of a control system at a point (Bellaïche et al.; Vendittelli et al.).
+"""Nilpotent approximation of a control system at a point, following the seed paper's construction.
 
 A generic implementation of the paper's steps 1-7 for driftless systems
 ``dx/dt = sum_i X_i(x) u_i``; the drift system (3) enters as system (14) with
@@ -220,7 +220,7 @@ def nonholonomic_order(
     max_order: int,
     numeric_values: Mapping[sp.Symbol, float] | None = None,
 ) -> int | None:
-    """Smallest s with some ``X_{i1} ... X_{is} phi (x0) != 0`` (Definition 1 of Vendittelli et al.)."""
+    """Smallest s with some ``X_{i1} ... X_{is} phi (x0) != 0`` (the seed paper's Definition 1)."""
     x0 = dict(zip(coordinates, point, strict=True))
     numeric = dict(numeric_values or {})
     layer = [function]

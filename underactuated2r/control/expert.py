@@ -1,6 +1,6 @@
 """The reference expert: iterative steering with a cyclic polynomial input, solved on the exact model.
 
-Every cycle (Lucibello & Oriolo's iterative steering):
+Every cycle (iterative steering):
 
 1. **Plan** from the measured state: ``underactuated2r.control.planner.CyclePlanner``
    solves the cycle equations by shooting through the model's discrete flow (torque held

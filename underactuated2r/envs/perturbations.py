@@ -1,7 +1,6 @@
 """Perturbations of Underactuated2R-v0 for robustness studies: Gymnasium wrappers, all off by default.
 
-The categories follow the double_pendulum (RealAIGym) robustness benchmark and
-safe-control-gym's disturbance suite:
+The categories are the usual ones of robustness benchmarks for underactuated arms:
 
 | category | how | where in ``info["perturbation"]`` |
 |---|---|---|
