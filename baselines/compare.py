@@ -58,7 +58,7 @@ from underactuated2r.tasks import Task  # noqa: E402
 from common import RESULTS, write_results  # noqa: E402  (benchmarks/common.py)
 
 MODELS = ROOT / "baselines" / "models"
-#: (position rad, speed rad/s) tolerances, loosest first: RealAIGym's robustness benchmark's, then tighter to the env's.
+#: (position rad, speed rad/s) tolerances, loosest first (a common robustness-benchmark tolerance), then tighter to the env's.
 TOLERANCES: tuple[tuple[float, float], ...] = ((0.35, 1.0), (0.1, 0.2), (0.05, 0.1), (0.01, 0.05))
 #: Position tolerances whose success gets an IQM with a bootstrap interval.
 IQM_SUCCESS_TOLERANCES = (0.1, 0.01)

@@ -338,11 +338,22 @@ def git_commit() -> str:
         return "unknown"
 
 
+def _hyperparameter_record(hp: Hyperparameters) -> dict[str, Any]:
+    return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(hp).items()}
+
+
 def train(seed: int, output: Path, hp: Hyperparameters, command: str) -> dict[str, Any]:
+    """Train one seed into ``output``; resume from its checkpoint, or return at once if it is already trained."""
     if not 0 <= seed < MAX_SEEDS:
         raise ValueError(
             f"seed must lie in [0, {MAX_SEEDS}) so that task seeds stay below {EVALUATION_SEED}, got {seed}"
         )
+    finished = output / "config.yml"
+    if finished.is_file() and (output / "model.zip").is_file():
+        done = yaml.safe_load(finished.read_text())
+        if done.get("hyperparams") == _hyperparameter_record(hp):
+            print(f"seed {seed}: already trained in {output}", flush=True)
+            return done
     torch.manual_seed(seed)
     model, env = make_policy(seed, hp)
     cycle = TorchCycle(env)
@@ -469,7 +480,7 @@ def train(seed: int, output: Path, hp: Hyperparameters, command: str) -> dict[st
             if hp.bc_iterations
             else "analytic policy gradient through a differentiable rollout of the cycle, on-policy states"
         ),
-        "hyperparams": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(hp).items()},
+        "hyperparams": _hyperparameter_record(hp),
         "budget": {
             "iterations": state["iteration"],
             "expert_labels": state["labels"],

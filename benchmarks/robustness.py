@@ -1,4 +1,4 @@
-"""Robustness benchmark: one perturbation at a time, in the manner of double_pendulum's.
+"""Robustness benchmark: one perturbation at a time, every controller on the same seeded suite.
 
 Usage::
 
@@ -134,7 +134,7 @@ def categories(quick: bool = False) -> list[Category]:
 
 
 def _impulse(magnitude: float) -> dict[str, Any] | None:
-    # In the manner of safe-control-gym's impulse disturbance: after the controllers have settled.
+    # An impulse disturbance after the controllers have settled.
     return {"joint": 2, "magnitude": magnitude, "start": IMPULSE_TIME, "kind": "impulse"} if magnitude else None
 
 

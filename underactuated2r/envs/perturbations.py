@@ -379,8 +379,7 @@ class Disturbance(_Perturbation):
         magnitude and start may each be ``(low, high)``: drawn uniformly every episode
         from the wrapper's seeded generator.
 
-    The torque is a generalised force on the joint coordinate (as the double_pendulum
-    benchmark applies its perturbation torques); on joint 2 it acts between the links,
+    The torque is a generalised force on the joint coordinate; on joint 2 it acts between the links,
     so it leaves the total angular momentum about the base unchanged.
     """
 
