@@ -80,7 +80,7 @@ class Hyperparameters:
     learning_rate: float = 1e-3
     final_learning_rate: float = 5e-5
     batch: int = 256
-    iterations: int = 4500
+    iterations: int = 3000
     min_error_scale: float = 1.0
     label_tasks: int = 0
     bc_iterations: int = 0

@@ -36,6 +36,8 @@ AGENT_NAMES = {
     "residual": "residual SAC on the expert",
     "bc_cycle": "BC, cycle level",
     "dagger_cycle": "DAgger, cycle level",
+    "apg_cycle": "gradient through the cycle, cycle level",
+    "apg_ppo_cycle": "the same, PPO fine-tuned",
 }
 
 sys.path.insert(0, str(ROOT / "baselines"))

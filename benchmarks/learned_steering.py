@@ -1,9 +1,9 @@
 """Learned iterative steering: the cycle-gradient agents on the evaluation suite, and the measurements that explain them.
 
-    python benchmarks/learned_steering.py            # every baselines/models/apg_cycle/seed*/
+    python benchmarks/learned_steering.py            # every apg_cycle/ and apg_ppo_cycle/ seed of baselines/models
     python benchmarks/learned_steering.py --quick    # 5 tasks, 50 states: a smoke run
 
-1. Every committed ``apg_cycle`` seed, loaded with ``SB3Agent.load`` and run on
+1. Every committed ``apg_cycle`` and ``apg_ppo_cycle`` seed, loaded with ``SB3Agent.load`` and run on
    ``Underactuated2R-v0`` by ``evaluate_policy`` on ``random_suite(100, seed=10000)``:
    success and median convergence time at the four tolerances of ``baselines/compare.py``.
 2. **One-cycle contraction by error size.** From rest tasks of the default distribution
@@ -25,6 +25,7 @@ Writes ``benchmarks/results/learned_steering.{md,json}``.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 from typing import Any
@@ -36,18 +37,58 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "baselines"))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
+import compare  # noqa: E402  (baselines/compare.py: the tolerances and the rliable IQM)
 import cycle_gradient as cg  # noqa: E402  (baselines/cycle_gradient.py)
 import imitation  # noqa: E402  (baselines/imitation.py: the tolerance table and the expert as a teacher)
 
 from underactuated2r.envs.cycle import Underactuated2RCycleEnv  # noqa: E402
-from underactuated2r.evaluation import EVALUATION_SEED  # noqa: E402
+from underactuated2r.evaluation import EVALUATION_SEED, evaluate_policy, random_suite  # noqa: E402
 from underactuated2r.evaluation.agents import SB3Agent  # noqa: E402
+from underactuated2r.metrics import convergence_time, inside_tolerance  # noqa: E402
 
 from common import write_results  # noqa: E402
 
-AGENTS = ROOT / "baselines" / "models" / "apg_cycle"
+MODELS = ROOT / "baselines" / "models"
+#: The agent rows: the cycle-gradient seeds and their PPO fine-tuned versions.
+AGENT_ROWS = ("apg_cycle", "apg_ppo_cycle")
 SCALES = (1.0, 0.3, 0.1, 0.03, 0.01)
 ANALYSIS_SEED = 7777
+
+
+def episodes(folder: Path, n: int) -> dict[str, Any]:
+    """Per-episode final error and success at each tolerance on ``random_suite(n, EVALUATION_SEED)``."""
+    agent = SB3Agent.load(folder)
+    result = evaluate_policy(
+        agent, random_suite(n, EVALUATION_SEED), env_kwargs=agent.env_kwargs, keep_trajectories=True
+    )
+    out: dict[str, Any] = {"final_error": [r.metrics.final_error for r in result.records]}
+    for pos, vel in compare.TOLERANCES:
+        out[f"success_{pos:g}rad"] = [
+            float(
+                not math.isnan(
+                    convergence_time(r.times, np.asarray(inside_tolerance(r.states, r.task.target, pos, vel)))
+                )
+            )
+            for r in result.records
+        ]
+    return out
+
+
+def interquartile_means(per_seed: dict[str, dict[str, Any]], reps: int) -> list[dict[str, Any]]:
+    """Per agent row: IQM over all (seed, episode) pairs with 95 % stratified bootstrap intervals (rliable)."""
+    names = ["final_error", "success_0.1rad", "success_0.01rad"]
+    out = []
+    for row in AGENT_ROWS:
+        members = [v for k, v in per_seed.items() if k.split("/")[0] == row]
+        if not members:
+            continue
+        matrix = np.stack([np.column_stack([m[name] for m in members]) for name in names], axis=-1)
+        point, low, high = compare.iqm_with_intervals(matrix, reps=reps)
+        entry: dict[str, Any] = {"agent": row, "seeds": len(members), "episodes": matrix.shape[0]}
+        for k, name in enumerate(names):
+            entry[name] = [float(point[k]), float(low[k]), float(high[k])]
+        out.append(entry)
+    return out
 
 
 def shrunk_tasks(n: int, scale: float) -> tuple[torch.Tensor, torch.Tensor]:
@@ -136,13 +177,14 @@ def markdown(data: dict[str, Any], command: str) -> str:
     lines = [
         "# Learned iterative steering (cycle-level agents trained through the differentiable cycle)",
         "",
-        f"`{command}`. Agents: `baselines/models/apg_cycle/seed*/` (`python baselines/cycle_gradient.py --seed k`),",
+        f"`{command}`. Agents: `baselines/models/apg_cycle/seed*/` (`python baselines/cycle_gradient.py`) and"
+        " `apg_ppo_cycle/seed*/` (`python baselines/finetune_cycle.py`),",
         f"loaded with `SB3Agent.load` and run on `Underactuated2R-v0` on `random_suite({data['n_tasks']}, "
         f"seed={EVALUATION_SEED})` (10 s).",
         "",
         "## Success at each tolerance",
         "",
-        "| seed | "
+        "| agent | "
         + " | ".join(f"{p:g} rad, {v:g} rad/s" for p, v in imitation.TOLERANCES)
         + " | median final error (rad) |",
         "|---|" + "---:|" * (len(imitation.TOLERANCES) + 1),
@@ -155,12 +197,28 @@ def markdown(data: dict[str, Any], command: str) -> str:
         lines += ["", f"Median start error: {start:.3g} rad."]
     lines += [
         "",
+        "## Interquartile means over seeds and episodes",
+        "",
+        f"IQM with 95 % stratified bootstrap intervals (`rliable`, {data['bootstrap_reps']} resamples) over all"
+        " (seed, episode) pairs of the evaluation suite.",
+        "",
+        "| agent | seeds × episodes | final error (rad) | success at 0.1 rad | success at 0.01 rad |",
+        "|---|---:|---:|---:|---:|",
+    ]
+    for e in data["iqm"]:
+        fe, s1, s2 = e["final_error"], e["success_0.1rad"], e["success_0.01rad"]
+        lines.append(
+            f"| {e['agent']} | {e['seeds']} × {e['episodes']} | {fe[0]:.3g} [{fe[1]:.3g}, {fe[2]:.3g}] "
+            f"| {s1[0]:.0%} [{s1[1]:.0%}, {s1[2]:.0%}] | {s2[0]:.0%} [{s2[1]:.0%}, {s2[2]:.0%}] |"
+        )
+    lines += [
+        "",
         "## One-cycle contraction by error size",
         "",
         f"{data['contraction_states']} rest tasks per size (development seed {ANALYSIS_SEED}), errors times the factor;"
         " ratio = cycle-end distance / start distance.",
         "",
-        "| seed | error factor | start distance (median) | ratio p10 / median / p90 | ratio < 0.5 | median action norm |",
+        "| agent | error factor | start distance (median) | ratio p10 / median / p90 | ratio < 0.5 | median action norm |",
         "|---|---:|---:|---:|---:|---:|",
     ]
     for seed, rows in data["contraction"].items():
@@ -199,19 +257,26 @@ def markdown(data: dict[str, Any], command: str) -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="5 tasks, 50 states, 20 descent steps (smoke run)")
-    parser.add_argument("--agents", type=Path, default=AGENTS, help="folder of seed*/ agent folders")
+    parser.add_argument("--models", type=Path, default=MODELS, help="folder of the apg_cycle/ and apg_ppo_cycle/ rows")
     parser.add_argument("--name", default="learned_steering", help="results file stem")
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
     n_tasks, n_states, labels, descent = (5, 50, 5, 20) if args.quick else (100, 1000, 100, 300)
-    folders = sorted(p for p in args.agents.glob("seed*") if (p / "model.zip").is_file())
+    folders = [
+        p for row in AGENT_ROWS for p in sorted((args.models / row).glob("seed*")) if (p / "model.zip").is_file()
+    ]
     command = " ".join(["python benchmarks/learned_steering.py", *(sys.argv[1:] if argv is None else argv)])
+    per_seed = {f"{p.parent.name}/{p.name}": episodes(p, n_tasks) for p in folders}
+    reps = compare.QUICK_BOOTSTRAP_REPS if args.quick else compare.BOOTSTRAP_REPS
     data: dict[str, Any] = {
         "command": command,
         "n_tasks": n_tasks,
         "contraction_states": n_states,
-        "evaluation": {p.name: imitation.tolerance_table(p, n_tasks) for p in folders},
-        "contraction": {p.name: contraction(p, n_states) for p in folders},
+        "evaluation": {f"{p.parent.name}/{p.name}": imitation.tolerance_table(p, n_tasks) for p in folders},
+        "contraction": {f"{p.parent.name}/{p.name}": contraction(p, n_states) for p in folders},
+        "episodes": per_seed,
+        "bootstrap_reps": reps,
+        "iqm": interquartile_means(per_seed, reps),
         "expert": expert_maneuvers(labels),
         "local_descent": local_descent(n_states // 4 if not args.quick else 8, descent),
     }
