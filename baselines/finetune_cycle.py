@@ -118,6 +118,10 @@ def finetune(source: Path, output: Path, ft: FineTuning, seed: int, command: str
             " ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in curve[-1].items()), flush=True
         )
     output.mkdir(parents=True, exist_ok=True)
+    # A fresh optimizer keeps the folder small: Adam's moments would triple model.zip.
+    model.policy.optimizer = model.policy.optimizer_class(
+        model.policy.parameters(), lr=ft.learning_rate, **model.policy.optimizer_kwargs
+    )
     model.save(output / "model.zip")
     with (output / "evaluations.csv").open("w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=list(curve[0]))
