@@ -429,7 +429,9 @@ def markdown(rows: list[dict[str, Any]], intervals: list[dict[str, Any]] | None 
                 low, high = entry[f"{key}_iqm_ci"]
                 cells.append(f"{entry[f'{key}_iqm']:.0%} [{low:.0%}, {high:.0%}]")
             lines.append(
-                f"| {entry['policy']} | {entry['suite']} | {entry['seeds']} × {entry['episodes']} | " + " | ".join(cells) + " |"
+                f"| {entry['policy']} | {entry['suite']} | {entry['seeds']} × {entry['episodes']} | "
+                + " | ".join(cells)
+                + " |"
             )
     return "\n".join(lines)
 

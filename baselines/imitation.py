@@ -144,7 +144,8 @@ class Teacher:
     def _holds(self, state: np.ndarray, target: np.ndarray) -> bool:
         e = np.abs(joint_errors(state, target))
         return bool(
-            np.all(e <= self.expert.hold_position_tolerance) and np.all(np.abs(state[2:]) <= self.expert.hold_speed_tolerance)
+            np.all(e <= self.expert.hold_position_tolerance)
+            and np.all(np.abs(state[2:]) <= self.expert.hold_speed_tolerance)
         )
 
     def expert_label(self, observation: np.ndarray) -> np.ndarray | None:
@@ -528,9 +529,7 @@ def latest_iteration(checkpoints: Path) -> int | None:
     return max(found) if found else None
 
 
-def save_checkpoint(
-    checkpoints: Path, iteration: int, model: SAC, dataset: Dataset, state: dict[str, Any]
-) -> None:
+def save_checkpoint(checkpoints: Path, iteration: int, model: SAC, dataset: Dataset, state: dict[str, Any]) -> None:
     """The dataset, counters and curve as ``iter_<k>.npz`` and the weights as ``iter_<k>.zip``; older ones go."""
     checkpoints.mkdir(parents=True, exist_ok=True)
     model.save(checkpoints / f"iter_{iteration:03d}.zip", exclude=["replay_buffer", "env"])
@@ -581,12 +580,20 @@ def run_dagger(
         dataset.extend(obs, new)
         counts.add(teacher.counts)
         steps += n
-        train_loss = train_actor(model, dataset.observations, dataset.labels, sizes.dagger_epochs, seed * 1000 + iteration)
+        train_loss = train_actor(
+            model, dataset.observations, dataset.labels, sizes.dagger_epochs, seed * 1000 + iteration
+        )
         curve.append({
             "iteration": iteration, "labels": len(dataset), "planner_calls": counts.planner_calls, "env_steps": steps,
             "train_loss": train_loss, **dev_evaluation(model, sizes.dev_tasks), "wall_time_s": round(clock.wall(), 1),
         })  # fmt: skip
-        state = {"counts": dataclasses.asdict(counts), "steps": steps, "curve": curve, "wall": clock.wall(), "cpu": clock.cpu()}
+        state = {
+            "counts": dataclasses.asdict(counts),
+            "steps": steps,
+            "curve": curve,
+            "wall": clock.wall(),
+            "cpu": clock.cpu(),
+        }
         save_checkpoint(checkpoints, iteration, model, dataset, state)
         run.append(iteration)
     evidence = held_out_evidence(model, Teacher(), held_obs)
@@ -682,7 +689,11 @@ def main(argv: list[str] | None = None) -> int:
     folders = {
         "BC (expert labels)": args.output_root / "bc_cycle" / f"seed{args.seed}",
         "DAgger (continuation labels)": args.output_root / "dagger_cycle" / f"seed{args.seed}",
-        "DAgger (expert labels, ablation)": args.output_root / "dagger_cycle" / f"seed{args.seed}" / "checkpoints" / "expert_labels",
+        "DAgger (expert labels, ablation)": args.output_root
+        / "dagger_cycle"
+        / f"seed{args.seed}"
+        / "checkpoints"
+        / "expert_labels",
     }
     configs = {}
     names = list(folders)
@@ -692,7 +703,9 @@ def main(argv: list[str] | None = None) -> int:
     rows = {name: tolerance_table(folder, sizes.eval_tasks) for name, folder in folders.items()}
     for name in names:
         success = ", ".join(f"{t['success_rate']:.2f}" for t in rows[name]["tolerances"])
-        print(f"{name}: success at {TOLERANCES} = {success}; median final error {rows[name]['final_error_median']:.3g} rad")
+        print(
+            f"{name}: success at {TOLERANCES} = {success}; median final error {rows[name]['final_error_median']:.3g} rad"
+        )
     if not args.no_results:
         sys.path.insert(0, str(ROOT / "benchmarks"))
         from common import write_results  # benchmarks/common.py

@@ -66,7 +66,10 @@ def main() -> None:
     for substeps in SETTINGS:
         rows.append(row(substeps, *run(substeps, args.n_random, args.progress)))
         r = rows[-1]
-        print(f"substeps {substeps}: success {r['success_rate']:.3f}, median plan {r['plan_ms_median']:.1f} ms", flush=True)
+        print(
+            f"substeps {substeps}: success {r['success_rate']:.3f}, median plan {r['plan_ms_median']:.1f} ms",
+            flush=True,
+        )
     lines = [
         "# Planning substeps: the expert's planning model at 4 and 8 RK4 substeps (env: 8)",
         "",

@@ -145,7 +145,9 @@ def unknown_commands(blocks: list[Block], root: Path) -> list[str]:
     used = set(re.findall(r"underactuated2r (\w+)", code))
     unknown = [f"no commands in {len(blocks)} blocks"] if not used else []
     unknown += [f"subcommand {name}" for name in sorted(used - choices)]
-    unknown += [f"benchmark {n}" for n in re.findall(r"underactuated2r benchmark (\w+)", code) if n not in benchmark_scripts()]
+    unknown += [
+        f"benchmark {n}" for n in re.findall(r"underactuated2r benchmark (\w+)", code) if n not in benchmark_scripts()
+    ]
     unknown += [f"script {s}" for s in re.findall(r"python (\S+\.py)", code) if not (root / s).is_file()]
     return unknown
 

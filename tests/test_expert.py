@@ -90,4 +90,3 @@ def test_every_policy_of_the_package_satisfies_the_policy_protocol() -> None:
     assert isinstance(SB3Agent(model=None), Policy)
     assert not isinstance(PredictOnly(), Policy)
     assert not isinstance(ResetOnly(), Policy)
-

@@ -93,7 +93,9 @@ def test_every_headline_number_is_in_the_results_file_its_row_names() -> None:
 
 
 def test_the_headline_table_is_the_one_generated_from_the_results_files() -> None:
-    pytest.importorskip("yaml", reason='benchmarks/headline.py reads the comparison through baselines/compare.py ("rl" extra)')
+    pytest.importorskip(
+        "yaml", reason='benchmarks/headline.py reads the comparison through baselines/compare.py ("rl" extra)'
+    )
     import sys
 
     sys.path.insert(0, str(ROOT / "benchmarks"))

@@ -141,9 +141,13 @@ def finite_array(
         if arr.size not in sizes:
             raise ValueError(f"{name} must have {' or '.join(map(str, sizes))} elements, got {arr.size}")
     if shape is not None:
-        ok = arr.ndim == len(shape) and all(want is None or want == got for want, got in zip(shape, arr.shape, strict=False))
+        ok = arr.ndim == len(shape) and all(
+            want is None or want == got for want, got in zip(shape, arr.shape, strict=False)
+        )
         if not ok:
-            wanted = "(" + ", ".join("N" if s is None else str(s) for s in shape) + ("," if len(shape) == 1 else "") + ")"
+            wanted = (
+                "(" + ", ".join("N" if s is None else str(s) for s in shape) + ("," if len(shape) == 1 else "") + ")"
+            )
             raise ValueError(f"{name} must have shape {wanted}, got {arr.shape}")
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} must be finite, got {arr.tolist() if arr.size <= 16 else 'non-finite entries'}")

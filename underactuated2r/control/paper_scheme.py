@@ -353,7 +353,9 @@ def plan_cycle(
     bound = float(((1 - eta[0]) * e1) ** 2)
     s20, c20 = math.sin(theta20), math.cos(theta20)
     if abs(s20 * c20) < SINGULAR_TOLERANCE:
-        return PaperCyclePlan("singular_point", zero, (0.0, 0.0, 0.0), math.nan, 0, 0, e1, e2, theta20, (), (), None, bound)
+        return PaperCyclePlan(
+            "singular_point", zero, (0.0, 0.0, 0.0), math.nan, 0, 0, e1, e2, theta20, (), (), None, bound
+        )
     p1, p2 = p_coefficients(coefficients, e1, e2, eta, H, theta20)
     certificate = no_real_solution_certificate(p1, p2)
     if certificate is not None:
@@ -442,7 +444,9 @@ class PaperSchemeController(Controller):
         try:
             plan = plan_cycle(self.coefficient_set, e1, e2, theta20, self.params.H, self.eta, self.period)
         except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:  # never raise mid-episode
-            plan = PaperCyclePlan("newton_failed", np.zeros(6), (0.0, 0.0, 0.0), math.nan, 0, 0, e1, e2, theta20, (), ())
+            plan = PaperCyclePlan(
+                "newton_failed", np.zeros(6), (0.0, 0.0, 0.0), math.nan, 0, 0, e1, e2, theta20, (), ()
+            )
             self.diagnostics["last_fault"] = f"planning raised {type(exc).__name__}: {exc}"
         record = plan.as_dict()
         record.update(

@@ -395,9 +395,7 @@ class Underactuated2RGoalEnv(Underactuated2REnv):
         obs, info = super().reset(seed=seed, options=options)
         return self._goal_observation(obs), info
 
-    def step(
-        self, action: Any
-    ) -> tuple[dict[str, NDArray[np.float32]], float, bool, bool, dict[str, Any]]:  # type: ignore[override]
+    def step(self, action: Any) -> tuple[dict[str, NDArray[np.float32]], float, bool, bool, dict[str, Any]]:  # type: ignore[override]
         obs, _, terminated, truncated, info = super().step(action)
         goal_obs = self._goal_observation(obs)
         reward = float(self._goal_reward(goal_obs["achieved_goal"], goal_obs["desired_goal"]))
