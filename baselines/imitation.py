@@ -325,6 +325,12 @@ def tolerance_table(folder: Path, n_tasks: int, seed: int = EVALUATION_SEED) -> 
     """Success and median convergence time at each tolerance, on ``Underactuated2R-v0`` via ``SB3Agent.load``."""
     agent = SB3Agent.load(folder)
     result = evaluate_policy(agent, random_suite(n_tasks, seed), env_kwargs=agent.env_kwargs, keep_trajectories=True)
+    return tolerance_summary(result, seed)
+
+
+def tolerance_summary(result: Any, seed: int = EVALUATION_SEED) -> dict[str, Any]:
+    """``tolerance_table``'s numbers from an ``EvaluationResult`` kept with its trajectories."""
+    n_tasks = len(result.records)
     rows = []
     for pos, vel in TOLERANCES:
         times = [

@@ -55,15 +55,18 @@ SCALES = (1.0, 0.3, 0.1, 0.03, 0.01)
 ANALYSIS_SEED = 7777
 
 
-def episodes(folder: Path, n: int) -> dict[str, Any]:
-    """Per-episode final error and success at each tolerance on ``random_suite(n, EVALUATION_SEED)``."""
+def evaluation(folder: Path, n: int) -> tuple[dict[str, Any], dict[str, Any]]:
+    """One run on ``random_suite(n, EVALUATION_SEED)``: the tolerance table, and per-episode outcomes.
+
+    The outcomes are each episode's final error and its success at every tolerance, for the IQM.
+    """
     agent = SB3Agent.load(folder)
     result = evaluate_policy(
         agent, random_suite(n, EVALUATION_SEED), env_kwargs=agent.env_kwargs, keep_trajectories=True
     )
-    out: dict[str, Any] = {"final_error": [r.metrics.final_error for r in result.records]}
+    outcomes: dict[str, Any] = {"final_error": [r.metrics.final_error for r in result.records]}
     for pos, vel in compare.TOLERANCES:
-        out[f"success_{pos:g}rad"] = [
+        outcomes[f"success_{pos:g}rad"] = [
             float(
                 not math.isnan(
                     convergence_time(r.times, np.asarray(inside_tolerance(r.states, r.task.target, pos, vel)))
@@ -71,7 +74,7 @@ def episodes(folder: Path, n: int) -> dict[str, Any]:
             )
             for r in result.records
         ]
-    return out
+    return imitation.tolerance_summary(result), outcomes
 
 
 def interquartile_means(per_seed: dict[str, dict[str, Any]], reps: int) -> list[dict[str, Any]]:
@@ -266,13 +269,15 @@ def main(argv: list[str] | None = None) -> int:
         p for row in AGENT_ROWS for p in sorted((args.models / row).glob("seed*")) if (p / "model.zip").is_file()
     ]
     command = " ".join(["python benchmarks/learned_steering.py", *(sys.argv[1:] if argv is None else argv)])
-    per_seed = {f"{p.parent.name}/{p.name}": episodes(p, n_tasks) for p in folders}
+    names = [f"{p.parent.name}/{p.name}" for p in folders]
+    runs = dict(zip(names, (evaluation(p, n_tasks) for p in folders), strict=True))
+    per_seed = {name: run[1] for name, run in runs.items()}
     reps = compare.QUICK_BOOTSTRAP_REPS if args.quick else compare.BOOTSTRAP_REPS
     data: dict[str, Any] = {
         "command": command,
         "n_tasks": n_tasks,
         "contraction_states": n_states,
-        "evaluation": {f"{p.parent.name}/{p.name}": imitation.tolerance_table(p, n_tasks) for p in folders},
+        "evaluation": {name: run[0] for name, run in runs.items()},
         "contraction": {f"{p.parent.name}/{p.name}": contraction(p, n_states) for p in folders},
         "episodes": per_seed,
         "bootstrap_reps": reps,

@@ -33,21 +33,12 @@ import underactuated2r  # noqa: F401  (registers the env)
 from underactuated2r import SteeringExpert
 from underactuated2r.evaluation import EvaluationResult, evaluate_policy, random_suite
 from underactuated2r.evaluation.executors import Executor, connect_ray, describe_executor
+from underactuated2r.evaluation.harness import without_wall_clock
 
 from common import warm_up_planner, write_results  # benchmarks/common.py: the script's own folder is on sys.path
 
-#: Diagnostics that are wall-clock measurements, different in every run.
-WALL_CLOCK = ("solve_time", "solve_times", "initial_plan_time")
 ROOT = Path(__file__).resolve().parents[1]
 AGENT = ROOT / "baselines" / "models" / "sac" / "seed0"
-
-
-def without_wall_clock(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {k: without_wall_clock(v) for k, v in value.items() if k not in WALL_CLOCK}
-    if isinstance(value, list):
-        return [without_wall_clock(v) for v in value]
-    return value
 
 
 def same_records(a: EvaluationResult, b: EvaluationResult) -> bool:

@@ -29,25 +29,16 @@ from underactuated2r.evaluation.executors import (
     executor_from_options,
     map_tasks,
 )
+from underactuated2r.evaluation.harness import without_wall_clock
 
 ROOT = Path(__file__).resolve().parents[1]
 SAC_AGENT = ROOT / "baselines" / "models" / "sac" / "seed0"
 HAS_RL = importlib.util.find_spec("stable_baselines3") is not None
 needs_rl = pytest.mark.skipif(not HAS_RL, reason='SB3 agents need the "rl" extra (stable-baselines3)')
-#: Diagnostics that are wall-clock measurements, different in every run.
-WALL_CLOCK = ("solve_time", "solve_times", "initial_plan_time")
 
 
 def tasks() -> list:
     return paper_cases()[:1] + random_suite(2, seed=10_000)
-
-
-def without_wall_clock(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {k: without_wall_clock(v) for k, v in value.items() if k not in WALL_CLOCK}
-    if isinstance(value, list):
-        return [without_wall_clock(v) for v in value]
-    return value
 
 
 def assert_same_records(parallel: EvaluationResult, serial: EvaluationResult) -> None:

@@ -34,7 +34,24 @@ __all__ = [
     "evaluate_policy",
     "rollout",
     "summarize",
+    "without_wall_clock",
 ]
+
+#: Diagnostics that are wall-clock measurements (the expert's and the MPC's), different in every run.
+WALL_CLOCK_DIAGNOSTICS = ("solve_time", "solve_times", "initial_plan_time")
+
+
+def without_wall_clock(value: Any) -> Any:
+    """``value`` (diagnostics: nested dicts and lists) without its ``WALL_CLOCK_DIAGNOSTICS`` entries.
+
+    What is left is reproducible: a serial run and a run on workers give equal records.
+    """
+    if isinstance(value, dict):
+        return {k: without_wall_clock(v) for k, v in value.items() if k not in WALL_CLOCK_DIAGNOSTICS}
+    if isinstance(value, list):
+        return [without_wall_clock(v) for v in value]
+    return value
+
 
 #: Builds one policy for an env, e.g. ``SteeringExpert.from_env``: for policies that need the env.
 PolicyFactory = Callable[[gym.Env], Policy]
