@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import importlib
 import json
 import os
 import pickle
@@ -46,6 +47,8 @@ from underactuated2r.tasks import random_suite
 HERE = Path(__file__).resolve().parent
 #: Development suite for learning curves: seeds below the evaluation range (>= 10 000).
 DEV_SUITE_SEED = 1000
+#: Points of a learning curve when ``--eval-freq`` is not given.
+EVALUATIONS_PER_RUN = 50
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -57,7 +60,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--env-kwargs", type=json.loads, default={}, help="JSON object of gym.make kwargs")
     parser.add_argument("--conf-file", type=Path, default=None, help="default: baselines/hyperparams/<algo>.yml")
     parser.add_argument("--output", type=Path, default=None, help="default: baselines/models/<algo>/seed<seed>")
-    parser.add_argument("--eval-freq", type=int, default=20_000, help="env steps between evaluations")
+    parser.add_argument(
+        "--eval-freq", type=int, default=None, help="env steps between evaluations (default: 1/50 of the budget)"
+    )
     parser.add_argument("--eval-tasks", type=int, default=10, help="tasks of the development suite per evaluation")
     parser.add_argument("--checkpoint-freq", type=int, default=50_000, help="env steps between checkpoints")
     parser.add_argument("--tensorboard", type=Path, default=None, help="TensorBoard log folder")
@@ -66,6 +71,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     args = parser.parse_args(argv)
     if args.timesteps is not None and args.timesteps < 1:
         parser.error("--timesteps must be >= 1")
+    if args.eval_freq is not None and args.eval_freq < 1:
+        parser.error("--eval-freq must be >= 1")
     if args.n_envs is not None and args.n_envs < 1:
         parser.error("--n-envs must be >= 1")
     if not isinstance(args.env_kwargs, dict):
@@ -177,7 +184,8 @@ class HarnessEvalCallback(BaseCallback):
 
     def _on_step(self) -> bool:
         if self.num_timesteps >= self._next:
-            self._next += self.eval_freq
+            # The next multiple of eval_freq, also after a resume far past the first one.
+            self._next = (self.num_timesteps // self.eval_freq + 1) * self.eval_freq
             self.evaluate()
         return True
 
@@ -209,6 +217,36 @@ class LatestCheckpointCallback(CheckpointCallback):
         return result
 
 
+def zoo_callbacks(spec: Any) -> list[BaseCallback]:
+    """The callbacks of a zoo file's ``callback`` entry: a class path, or a list of paths or ``{path: kwargs}``.
+
+    The zoo's own reader is not imported: importing ``rl_zoo3`` patches gymnasium's ``TimeLimit``.
+    """
+    if spec is None:
+        return []
+    callbacks = []
+    for item in spec if isinstance(spec, list) else [spec]:
+        path, kwargs = next(iter(item.items())) if isinstance(item, dict) else (item, {})
+        module, _, name = str(path).rpartition(".")
+        callbacks.append(getattr(importlib.import_module(module), name)(**(kwargs or {})))
+    return callbacks
+
+
+def curriculum_record(callbacks: list[BaseCallback]) -> dict[str, Any]:
+    """The final tolerance and the promotions of a curriculum callback, for ``config.yml``; empty without one."""
+    for callback in callbacks:
+        if hasattr(callback, "ladder"):
+            pos_tol, vel_tol = callback.tolerance
+            return {
+                "curriculum": {
+                    "final_pos_tol": pos_tol,
+                    "final_vel_tol": vel_tol,
+                    "promotions": [{"env_steps": steps, "level": level} for steps, level in callback.history],
+                }
+            }
+    return {}
+
+
 def latest_checkpoint(folder: Path) -> tuple[Path, int] | None:
     found = []
     for path in folder.glob("rl_model_*_steps.zip"):
@@ -230,9 +268,11 @@ def main(argv: list[str] | None = None) -> int:
     hp.pop("n_timesteps", None)
     n_envs = int(args.n_envs or hp.pop("n_envs", 1))
     hp.pop("n_envs", None)
+    eval_freq = args.eval_freq or max(total // EVALUATIONS_PER_RUN, 1)
     normalize = hp.pop("normalize", False)
     env_kwargs = {**hp.pop("env_kwargs", {}), **args.env_kwargs}
     noise_type, noise_std = hp.pop("noise_type", None), float(hp.pop("noise_std", 0.1))
+    extra_callbacks = zoo_callbacks(hp.pop("callback", None))
     if args.algo == "her":
         from stable_baselines3 import HerReplayBuffer
 
@@ -240,6 +280,9 @@ def main(argv: list[str] | None = None) -> int:
     output = args.output or HERE / "models" / args.algo / f"seed{args.seed}"
     checkpoints = output / "checkpoints"
     output.mkdir(parents=True, exist_ok=True)
+    for callback in extra_callbacks:  # a curriculum keeps its level across resumed runs
+        if hasattr(callback, "state_path"):
+            callback.state_path = output / "curriculum.json"
 
     set_random_seed(args.seed)
     torch.set_num_threads(1)
@@ -265,6 +308,7 @@ def main(argv: list[str] | None = None) -> int:
             model.load_replay_buffer(buffer)
     else:
         (output / "evaluations.csv").unlink(missing_ok=True)
+        (output / "curriculum.json").unlink(missing_ok=True)
         model = algo_class(env=venv, seed=args.seed, device="cpu", verbose=0, tensorboard_log=args.tensorboard, **hp)
     previous = (
         yaml.safe_load((output / "config.yml").read_text()) if (output / "config.yml").is_file() and resume else {}
@@ -283,8 +327,9 @@ def main(argv: list[str] | None = None) -> int:
                 save_vecnormalize=bool(normalize),
             ),
             HarnessEvalCallback(
-                args.algo, env_id, env_kwargs, args.eval_freq, args.eval_tasks, output / "evaluations.csv", clock
+                args.algo, env_id, env_kwargs, eval_freq, args.eval_tasks, output / "evaluations.csv", clock
             ),
+            *extra_callbacks,
         ]
     )
     remaining = max(total - model.num_timesteps, 0)
@@ -320,6 +365,7 @@ def main(argv: list[str] | None = None) -> int:
             "cpu_time_s": None if cpu_total is None else round(cpu_total, 1),
         },
         "final_dev_evaluation": {k: float(v) for k, v in final.items()},
+        **curriculum_record(extra_callbacks),
         "command": "python " + " ".join(sys.argv),
     }
     (output / "config.yml").write_text(yaml.safe_dump(config, sort_keys=False))

@@ -1,6 +1,6 @@
 """Train the whole agent matrix (algorithms x seeds), resumably: one run after another, or in parallel.
 
-    python baselines/train_all.py                       # every algorithm, seeds 0 1 2
+    python baselines/train_all.py                       # every row, seeds 0-4
     python baselines/train_all.py --algos ppo sac --seeds 0
     python baselines/train_all.py --executor ray        # one Ray task per (algorithm, seed)
     python baselines/train_all.py --workers 3           # three local runs at a time
@@ -35,14 +35,24 @@ from underactuated2r.evaluation.executors import add_executor_arguments, executo
 
 HERE = Path(__file__).resolve().parent
 MODELS = HERE / "models"
-ALGOS = ("ppo", "sac", "td3", "tqc", "her", "residual")
+#: Each row of the matrix: its SB3 algorithm, trained from ``baselines/hyperparams/<row>.yml``.
+ROWS = {
+    "ppo": "ppo",
+    "ppo_log": "ppo",
+    "sac": "sac",
+    "td3": "td3",
+    "tqc": "tqc",
+    "her": "her",
+    "residual": "residual",
+}
+ALGOS = tuple(ROWS)
 
 
 def budget(algo: str, timesteps: int | None = None) -> int:
-    """Env steps of a full run: ``timesteps`` when given, else the hyperparameter file's ``n_timesteps``."""
+    """Env steps of a full run of a row: ``timesteps`` when given, else its hyperparameter file's ``n_timesteps``."""
     if timesteps is not None:
         return int(timesteps)
-    env_id = "Underactuated2RGoal-v0" if algo == "her" else "Underactuated2R-v0"
+    env_id = "Underactuated2RGoal-v0" if ROWS[algo] == "her" else "Underactuated2R-v0"
     return int(float(yaml.safe_load((HERE / "hyperparams" / f"{algo}.yml").read_text())[env_id]["n_timesteps"]))
 
 
@@ -58,9 +68,11 @@ def done(algo: str, seed: int, root: Path = MODELS, timesteps: int | None = None
 
 
 def command(algo: str, seed: int, root: Path, timesteps: int | None, extra: list[str]) -> list[str]:
-    """The ``train.py`` command line of one run."""
-    cmd = [sys.executable, str(HERE / "train.py"), "--algo", algo, "--seed", str(seed), "--no-progress"]
-    if root != MODELS:
+    """The ``train.py`` command line of one run of a row."""
+    cmd = [sys.executable, str(HERE / "train.py"), "--algo", ROWS[algo], "--seed", str(seed), "--no-progress"]
+    if ROWS[algo] != algo:
+        cmd += ["--conf-file", str(HERE / "hyperparams" / f"{algo}.yml")]
+    if root != MODELS or ROWS[algo] != algo:
         cmd += ["--output", str(output_folder(algo, seed, root))]
     if timesteps is not None:
         cmd += ["--timesteps", str(timesteps)]
@@ -94,7 +106,7 @@ def train_one(common: dict[str, Any], index: int, run: tuple[str, int]) -> dict[
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--algos", nargs="+", default=list(ALGOS), choices=ALGOS)
-    parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
+    parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4])
     parser.add_argument("--timesteps", type=int, default=None, help="budget of every run (default: its YAML file's)")
     parser.add_argument("--output-root", type=Path, default=MODELS, help="runs go to <root>/<algo>/seed<k>/")
     add_executor_arguments(parser)

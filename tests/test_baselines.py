@@ -34,6 +34,9 @@ def test_each_algorithm_trains_saves_and_loads(algo: str, tmp_path: Path) -> Non
     assert train.main(argv) == 0
     config = yaml.safe_load((out / "config.yml").read_text())
     assert config["algo"] == algo and config["budget"]["env_steps"] >= 300
+    if algo == "her":  # sparse reward with a tolerance curriculum, which starts at 0.35 rad
+        assert config["env_kwargs"] == {"reward_type": "sparse"}
+        assert config["curriculum"]["final_pos_tol"] == pytest.approx(0.35)
     curve = (out / "evaluations.csv").read_text().splitlines()
     assert curve[0].startswith("timesteps,") and len(curve) >= 3
     agent = SB3Agent.load(out)
@@ -42,7 +45,7 @@ def test_each_algorithm_trains_saves_and_loads(algo: str, tmp_path: Path) -> Non
 
 
 def test_training_resumes_from_the_latest_checkpoint(tmp_path: Path) -> None:
-    argv = ["--algo", "sac", "--timesteps", "200", "--eval-freq", "1000", "--eval-tasks", "1"]
+    argv = ["--algo", "sac", "--timesteps", "200", "--n-envs", "1", "--eval-freq", "1000", "--eval-tasks", "1"]
     argv += ["--checkpoint-freq", "100", "--output", str(tmp_path), "--no-progress"]
     assert train.main(argv) == 0
     argv[argv.index("200")] = "400"
@@ -173,7 +176,7 @@ def test_iqm_and_its_bootstrap_interval() -> None:
 def test_training_records_cpu_time_and_adds_it_up_over_resumes(tmp_path: Path) -> None:
     import csv
 
-    argv = ["--algo", "sac", "--timesteps", "200", "--eval-freq", "100", "--eval-tasks", "1"]
+    argv = ["--algo", "sac", "--timesteps", "200", "--n-envs", "1", "--eval-freq", "100", "--eval-tasks", "1"]
     argv += ["--checkpoint-freq", "100", "--output", str(tmp_path), "--no-progress"]
     assert train.main(argv) == 0
     first = yaml.safe_load((tmp_path / "config.yml").read_text())["budget"]
@@ -211,3 +214,16 @@ def test_training_records_cpu_time_and_adds_it_up_over_resumes(tmp_path: Path) -
     argv[argv.index("300")] = "400"
     assert train.main(argv) == 0
     assert yaml.safe_load((tmp_path / "config.yml").read_text())["budget"]["cpu_time_s"] is None
+
+
+def test_a_row_with_its_own_hyperparameter_file_trains_into_its_own_folder(tmp_path: Path) -> None:
+    import train_all  # baselines/train_all.py
+
+    argv = ["--algos", "ppo_log", "--seeds", "3", "--timesteps", "200", "--output-root", str(tmp_path)]
+    assert train_all.main([*argv, "--n-envs", "2", "--eval-tasks", "1"]) == 0
+    config = yaml.safe_load((tmp_path / "ppo_log" / "seed3" / "config.yml").read_text())
+    assert config["algo"] == "ppo" and config["seed"] == 3
+    assert config["env_kwargs"] == {"reward_type": "log"}
+    assert config["hyperparams_file"].endswith("ppo_log.yml")
+    agent = SB3Agent.load(tmp_path / "ppo_log" / "seed3")
+    assert np.isfinite(evaluate_policy(agent, paper_cases()[:1], max_steps=20).records[0].metrics.final_error)

@@ -194,6 +194,7 @@ def test_two_element_initial_state_means_rest_and_missing_target_is_drawn() -> N
         ({"m2": 0.0}, "m2"),
         ({"lc1": 0.9}, "lc1"),
         ({"position_weight": -1.0}, "position_weight"),
+        ({"reward_type": "dense"}, "reward_type"),
         ({"max_error": 5.0}, "max_error"),
         ({"singular_margin": 1.0}, "singular_margin"),
         ({"mass": 1.0}, "unknown argument"),
@@ -291,3 +292,49 @@ def test_goal_env_steps_the_same_arm_as_the_plain_env() -> None:
         # The goal reward drops the torque term: the plain reward minus it.
         torque_term = 0.001 * float(np.clip(action[0], -1, 1)) ** 2
         assert goal_reward == pytest.approx(plain_reward + torque_term, rel=1e-5, abs=1e-9)
+
+
+def test_sparse_reward_is_zero_inside_the_tolerance_and_minus_one_outside() -> None:
+    env = make(reward_type="sparse")
+    env.reset(seed=0, options={"initial_state": [0.5, 0.8], "target": [0.5, 0.8]})
+    assert env.step(np.zeros(1))[1] == 0.0
+    env.reset(seed=0, options={"initial_state": [0.5, 0.8], "target": [0.5 + 0.02, 0.8]})
+    assert env.step(np.zeros(1))[1] == -1.0
+
+
+def test_log_reward_halving_the_distance_earns_the_same_at_every_scale() -> None:
+    # At rest with zero action, -reward = log(1 + |e| / pos_tol): far from the target, halving
+    # the error gains log 2 whatever its size (the point of this shaping).
+    env = make(reward_type="log")
+
+    def reward_at(error: float) -> float:
+        env.reset(seed=0, options={"initial_state": [0.5, 0.8 - error], "target": [0.5, 0.8]})
+        return env.step(np.zeros(1))[1]
+
+    assert reward_at(0.0) == pytest.approx(0.0, abs=1e-12)
+    for error in (1.6, 0.8):
+        gain = reward_at(error / 2) - reward_at(error)
+        assert gain == pytest.approx(math.log(2.0), rel=0.03)
+    assert reward_at(0.005) > reward_at(0.01) > reward_at(0.1)
+
+
+def test_set_tolerance_widens_success_and_bad_values_change_nothing() -> None:
+    env = make()
+    options = {"initial_state": [0.5, 0.8], "target": [0.5 + 0.2, 0.8]}
+    env.reset(seed=0, options=options)
+    assert not env.step(np.zeros(1))[4]["is_success"]
+    env.unwrapped.set_tolerance(0.35, 1.0)
+    env.reset(seed=0, options=options)
+    assert env.step(np.zeros(1))[4]["is_success"]
+    for bad in ((0.0, 1.0), (0.1, math.nan)):
+        with pytest.raises(ValueError, match=r"pos_tol|vel_tol"):
+            env.unwrapped.set_tolerance(*bad)
+    assert (env.unwrapped.pos_tol, env.unwrapped.vel_tol) == (0.35, 1.0)
+
+
+def test_goal_env_sparse_reward_relabels_to_zero_at_the_goal() -> None:
+    env = gym.make("Underactuated2RGoal-v0", reward_type="sparse")
+    obs, _ = env.reset(seed=4)
+    achieved = np.stack([obs["achieved_goal"], obs["desired_goal"]])
+    desired = np.stack([obs["desired_goal"], obs["desired_goal"]])
+    np.testing.assert_array_equal(env.unwrapped.compute_reward(achieved, desired, None), [-1.0, 0.0])

@@ -42,9 +42,14 @@ def sync_reference(mode: AutoresetMode, **kwargs: Any) -> SyncVectorEnv:
     )
 
 
-@pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
-def test_matches_sync_vector_env_bit_for_bit(mode: AutoresetMode) -> None:
+@pytest.mark.parametrize(
+    ("mode", "reward_type"),
+    [(AutoresetMode.NEXT_STEP, "quadratic"), (AutoresetMode.SAME_STEP, "quadratic"),
+     (AutoresetMode.SAME_STEP, "log"), (AutoresetMode.SAME_STEP, "sparse")],
+)  # fmt: skip
+def test_matches_sync_vector_env_bit_for_bit(mode: AutoresetMode, reward_type: str) -> None:
     kwargs = {"terminate_on_success": True, "max_error": 0.02, "success_bonus": 1.0, "vel_tol": 0.5}
+    kwargs["reward_type"] = reward_type
     native = gym.make_vec(
         "Underactuated2R-v0", num_envs=N, vectorization_mode="vector_entry_point",
         max_episode_steps=60, autoreset_mode=mode, **kwargs,

@@ -1,16 +1,17 @@
-# rl-baselines3-zoo format, keyed by env id. Budget: 1e6 env steps (about 5-10 CPU-minutes here).
+# rl-baselines3-zoo format, keyed by env id. PPO on the native vector env (64 arms), large batches.
+# Budget: 2e7 env steps (about 25 CPU-minutes here).
 Underactuated2R-v0:
-  n_envs: 8
-  n_timesteps: !!float 1e6
+  n_envs: 64
+  n_timesteps: !!float 2e7
   policy: 'MlpPolicy'
   normalize: "{'norm_obs': True, 'norm_reward': True, 'gamma': 0.995}"
-  n_steps: 512
-  batch_size: 256
+  n_steps: 256
+  batch_size: 4096
   gae_lambda: 0.95
   gamma: 0.995
-  n_epochs: 10
+  n_epochs: 5
   ent_coef: 0.0
-  learning_rate: !!float 3e-4
+  learning_rate: lin_3e-4
   clip_range: 0.2
   max_grad_norm: 0.5
   use_sde: True

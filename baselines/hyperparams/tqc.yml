@@ -1,15 +1,17 @@
-# rl-baselines3-zoo format, keyed by env id. Budget: 1e5 env steps (about 15-20 CPU-minutes here).
+# rl-baselines3-zoo format, keyed by env id. TQC on the native vector env (16 arms), 2 gradient steps per 16 env steps.
+# Budget: 1e6 env steps (about 50 CPU-minutes here).
 Underactuated2R-v0:
-  n_timesteps: !!float 1e5
+  n_envs: 16
+  n_timesteps: !!float 1e6
   policy: 'MlpPolicy'
   learning_rate: !!float 7.3e-4
-  buffer_size: 300000
+  buffer_size: 1000000
   batch_size: 256
   ent_coef: 'auto'
   gamma: 0.995
   tau: 0.02
-  train_freq: 8
-  gradient_steps: 8
+  train_freq: 1
+  gradient_steps: 2
   learning_starts: 10000
   top_quantiles_to_drop_per_net: 2
   use_sde: True

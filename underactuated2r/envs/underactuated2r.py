@@ -14,13 +14,14 @@ from gymnasium import spaces
 from numpy.typing import ArrayLike, NDArray
 
 from underactuated2r import model
-from underactuated2r._validate import finite, finite_array, nonnegative, positive
+from underactuated2r._validate import choice, finite, finite_array, nonnegative, positive
 from underactuated2r.metrics import POS_TOL, VEL_TOL, success_from_errors
 from underactuated2r.model import ArmParameters
 from underactuated2r.tasks import DEFAULT_MAX_ERROR, DEFAULT_SINGULAR_MARGIN, TaskDistribution, distance_to_singular
 
 __all__ = [
     "OBSERVATION_NAMES",
+    "REWARD_TYPES",
     "Underactuated2REnv",
     "Underactuated2RGoalEnv",
     "UniformBox",
@@ -29,6 +30,8 @@ __all__ = [
     "write_observations",
 ]
 
+#: The rewards of ``reward_type`` (see the env's Rewards section).
+REWARD_TYPES = ("quadratic", "log", "sparse")
 _PARAMETER_NAMES = tuple(f.name for f in dataclasses.fields(ArmParameters))
 _RESET_OPTION_KEYS = frozenset({"initial_state", "target", "allow_singular"})
 OBSERVATION_NAMES = (
@@ -80,10 +83,21 @@ class Underactuated2REnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
     ## Rewards
 
-    Dense, per step: ``-(position_weight * (e1^2 + e2^2) + velocity_weight *
-    (dtheta1^2 + dtheta2^2) + torque_weight * a^2) + success_bonus * is_success``, with
-    ``e`` the wrapped joint errors (rad), speeds in rad/s and ``a`` the clipped action.
-    Defaults 1.0, 0.01, 0.001 and 0.0.
+    Per step, chosen by ``reward_type`` (``e`` the wrapped joint errors in rad, speeds in
+    rad/s, ``a`` the clipped action):
+
+    * ``"quadratic"`` (default), dense: ``-(position_weight * (e1^2 + e2^2) +
+      velocity_weight * (dtheta1^2 + dtheta2^2) + torque_weight * a^2) + success_bonus *
+      is_success``. Defaults 1.0, 0.01, 0.001 and 0.0.
+    * ``"log"``, dense and shaped for precision: ``-log(1 + d) - torque_weight * a^2 +
+      success_bonus * is_success`` with ``d = |e| / pos_tol + |dtheta| / vel_tol`` the
+      distance in units of the success tolerance, so that halving a small error earns as
+      much as halving a large one.
+    * ``"sparse"``: ``is_success - 1`` (0 inside the tolerance, -1 outside), the
+      convention of hindsight experience replay; the weights are unused.
+
+    ``set_tolerance(pos_tol, vel_tol)`` changes the success tolerance of a live env (a
+    training curriculum); the metric of the project's tables stays 0.01 rad, 0.05 rad/s.
 
     ## Starting State
 
@@ -118,7 +132,8 @@ class Underactuated2REnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
       lc1, lc2, I1, I2, b1, b2, coulomb2, coulomb_velocity``), or a whole ``params``;
     * ``dt`` (0.01 s) control step; ``substeps`` (8) RK4 substeps per step;
     * ``torque_limit`` (5.0 N m);
-    * ``position_weight, velocity_weight, torque_weight, success_bonus``: reward;
+    * ``reward_type`` (``"quadratic"``, ``"log"`` or ``"sparse"``) and
+      ``position_weight, velocity_weight, torque_weight, success_bonus``: reward;
     * ``max_error`` (1.0 rad), ``max_error_joint2`` (None: same as ``max_error``),
       ``singular_margin`` (0.2 rad): task distribution;
     * ``pos_tol`` (0.01 rad), ``vel_tol`` (0.05 rad/s): success tolerance;
@@ -154,6 +169,7 @@ class Underactuated2REnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         velocity_weight: float = 0.01,
         torque_weight: float = 0.001,
         success_bonus: float = 0.0,
+        reward_type: str = "quadratic",
         max_error: float = DEFAULT_MAX_ERROR,
         max_error_joint2: float | None = None,
         singular_margin: float = DEFAULT_SINGULAR_MARGIN,
@@ -180,6 +196,7 @@ class Underactuated2REnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self.velocity_weight = nonnegative("velocity_weight", velocity_weight)
         self.torque_weight = nonnegative("torque_weight", torque_weight)
         self.success_bonus = nonnegative("success_bonus", success_bonus)
+        self.reward_type = choice("reward_type", reward_type, REWARD_TYPES)
         self.task_distribution = TaskDistribution(max_error, singular_margin, max_error_joint2)
         self.pos_tol = positive("pos_tol", pos_tol)
         self.vel_tol = positive("vel_tol", vel_tol)
@@ -275,13 +292,24 @@ class Underactuated2REnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             self._renderer = None
 
     def reward(self, e1: Any, e2: Any, dq1: Any, dq2: Any, action: Any, success: Any) -> Any:
-        """The documented reward; floats or arrays (the vector env calls it batched)."""
-        cost = (
-            self.position_weight * (e1 * e1 + e2 * e2)
-            + self.velocity_weight * (dq1 * dq1 + dq2 * dq2)
-            + self.torque_weight * action * action
-        )
+        """The documented reward of ``reward_type``; floats or arrays (the vector env calls it batched)."""
+        if self.reward_type == "sparse":
+            return np.asarray(success, dtype=np.float64) - 1.0
+        if self.reward_type == "log":
+            distance = np.hypot(e1, e2) / self.pos_tol + np.hypot(dq1, dq2) / self.vel_tol
+            cost = np.log1p(distance) + self.torque_weight * action * action
+        else:
+            cost = (
+                self.position_weight * (e1 * e1 + e2 * e2)
+                + self.velocity_weight * (dq1 * dq1 + dq2 * dq2)
+                + self.torque_weight * action * action
+            )
         return -cost + self.success_bonus * success
+
+    def set_tolerance(self, pos_tol: float, vel_tol: float) -> None:
+        """Change the success tolerance (rad, rad/s) from the next step on: ``is_success``, termination, reward."""
+        checked = positive("pos_tol", pos_tol), positive("vel_tol", vel_tol)
+        self.pos_tol, self.vel_tol = checked
 
     # ------------------------------------------------------------ perturbations
     def set_params(self, params: ArmParameters) -> None:

@@ -8,7 +8,9 @@ env kwargs, training budget), as written by ``baselines/train.py``.
 ``Underactuated2RCycle-v0`` (its ``env_kwargs`` are that env's, ``period`` and
 ``n_basis`` included) and loads as a ``CycleAgent``, which runs on
 ``Underactuated2R-v0`` through ``underactuated2r.envs.cycle.CyclePolicy``. Without the
-key, or with ``level: torque``, it is a torque-level agent.
+key, or with ``level: torque``, it is a torque-level agent. ``level: phase`` is a
+torque-level agent trained on ``underactuated2r.envs.phase.CyclePhaseObservation`` with
+``period_steps`` recorded: it loads as a ``PhaseAgent``, which keeps the cycle clock itself.
 """
 
 from __future__ import annotations
@@ -23,12 +25,14 @@ from underactuated2r import ENV_ID
 from underactuated2r._validate import choice
 from underactuated2r.control.base import Policy
 from underactuated2r.envs.cycle import CyclePolicy, split_cycle_kwargs
+from underactuated2r.envs.phase import CyclePhase
 
-__all__ = ["ALGORITHMS", "LEVELS", "CycleAgent", "ResidualAgent", "SB3Agent", "algorithm_class"]
+__all__ = ["ALGORITHMS", "LEVELS", "CycleAgent", "PhaseAgent", "ResidualAgent", "SB3Agent", "algorithm_class"]
 
 ALGORITHMS = ("ppo", "sac", "td3", "tqc", "her", "residual")
-#: What one action of the agent decides: one control step's torque, or one steering cycle.
-LEVELS = ("torque", "cycle")
+#: What one action of the agent decides: one control step's torque, one steering cycle, or one
+#: control step's torque from the observation with its cycle phase.
+LEVELS = ("torque", "cycle", "phase")
 
 
 def algorithm_class(name: str) -> type:
@@ -77,7 +81,7 @@ class SB3Agent(Policy):
         return dict(self.config.get("env_kwargs") or {})
 
     @classmethod
-    def load(cls, path: str | Path, device: str = "cpu") -> SB3Agent | ResidualAgent | CycleAgent:
+    def load(cls, path: str | Path, device: str = "cpu") -> SB3Agent | ResidualAgent | CycleAgent | PhaseAgent:
         """Load from an agent folder or its ``model.zip``; a clear ``ValueError`` if it is not one.
 
         A residual agent comes back as a ``ResidualAgent``, a factory ``env -> policy``
@@ -95,8 +99,8 @@ class SB3Agent(Policy):
         config = yaml.safe_load(config_path.read_text()) if config_path.is_file() else {}
         algo = str(config.get("algo", "ppo"))
         level = choice("level", str(config.get("level", "torque")), LEVELS)
-        if level == "cycle" and algo in ("her", "residual"):
-            raise ValueError(f"level: cycle needs a plain SB3 algorithm, not {algo!r} ({config_path})")
+        if level != "torque" and algo in ("her", "residual"):
+            raise ValueError(f"level: {level} needs a plain SB3 algorithm, not {algo!r} ({config_path})")
         env = None
         if algo == "her":  # a HER buffer cannot be rebuilt without an env that has compute_reward
             from stable_baselines3.common.env_util import make_vec_env
@@ -113,6 +117,8 @@ class SB3Agent(Policy):
             return ResidualAgent(model, normalizer, config)
         if level == "cycle":
             return CycleAgent(model, normalizer, config)
+        if level == "phase":
+            return PhaseAgent(model, normalizer, config)
         return cls(model, normalizer, config)
 
 
@@ -154,6 +160,37 @@ class CycleAgent(SB3Agent):
     @property
     def env_kwargs(self) -> dict[str, Any]:
         return split_cycle_kwargs(self.cycle_env_kwargs)[1]
+
+
+class PhaseAgent(SB3Agent):
+    """A torque-level agent that sees the cycle phase: it keeps the clock of ``CyclePhaseObservation`` itself.
+
+    ``config["period_steps"]`` is the cycle length it was trained with. The clock restarts
+    on ``reset`` and on ``episode_start``; it drives one env at a time.
+    """
+
+    def __init__(self, model: Any, normalizer: Any | None = None, config: dict[str, Any] | None = None) -> None:
+        super().__init__(model, normalizer, config)
+        if "period_steps" not in self.config:
+            raise ValueError("a level: phase agent needs period_steps in its config.yml")
+        self.clock = CyclePhase(self.config["period_steps"])
+
+    def reset(self) -> None:
+        self.clock.reset()
+
+    def predict(
+        self, observation: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True
+    ) -> tuple[np.ndarray, Any]:
+        obs = np.asarray(observation)
+        batched = obs.ndim == 2
+        if batched and obs.shape[0] != 1:
+            raise ValueError(f"PhaseAgent is stateful and drives one env; got a batch of {obs.shape[0]}")
+        if episode_start is not None and bool(np.any(episode_start)):
+            self.reset()
+        features = self.clock.features(obs.reshape(-1))
+        action, _ = super().predict(features[None] if batched else features, deterministic=deterministic)
+        self.clock.advance()
+        return action, self.clock.step
 
 
 class ResidualAgent(SB3Agent):
