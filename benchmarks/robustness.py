@@ -61,6 +61,7 @@ from common import RESULTS, write_results
 
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = ROOT / "baselines" / "models"
+REWARD_ARGUMENTS = {"reward_type", "position_weight", "velocity_weight", "torque_weight", "success_bonus"}
 NOMINAL = ArmParameters()
 SUITE_SEED = 10_003
 IMPULSE_TIME = 3.0
@@ -204,7 +205,8 @@ def controllers(include_agents: bool = True) -> dict[str, Any]:
             except Exception as exc:  # a half-written or incompatible model must not stop the benchmark
                 print(f"skipping {name}: {type(exc).__name__}: {exc}", file=sys.stderr)
                 continue
-            if agent.env_id not in (ENV_ID, GOAL_ENV_ID) or agent.env_kwargs:
+            plant_kwargs = set(agent.env_kwargs) - REWARD_ARGUMENTS  # a training reward does not change the arm
+            if agent.env_id not in (ENV_ID, GOAL_ENV_ID) or plant_kwargs:
                 print(
                     f"skipping {name}: trained on {agent.env_id} {agent.env_kwargs}, not the default env",
                     file=sys.stderr,

@@ -16,9 +16,11 @@ from underactuated2r.envs.perturbations import (
     ActuatorLag,
     Disturbance,
     DomainRandomization,
+    EncoderQuantization,
     ObservationDelay,
     ObservationNoise,
     apply_perturbations,
+    realistic_rig,
 )
 from underactuated2r.model import ArmParameters
 
@@ -333,3 +335,170 @@ def test_action_wrappers_reject_bad_actions_at_once(wrap) -> None:
     for bad, message in ((np.array([math.nan]), "finite"), (np.zeros(2), "shape")):
         with pytest.raises(ValueError, match=message):
             env.step(bad)
+
+
+# ----------------------------------------------------------------------------- encoder
+
+
+def decoded_angles(obs: np.ndarray) -> np.ndarray:
+    x = np.asarray(obs, dtype=np.float64)  # float32 arctan2 and unwrap would lose 1e-6 rad
+    return np.stack([np.arctan2(x[:, 1], x[:, 0]), np.arctan2(x[:, 3], x[:, 2])], axis=1)
+
+
+def test_encoder_reads_whole_counts_by_the_floor_rule() -> None:
+    # 8 counts: q = pi / 4. theta1 = 0.9 is 1.15 counts, read as 1 count; theta2 = -0.1 is -0.13 counts,
+    # read as -1 count (floor, not truncation towards zero).
+    env = EncoderQuantization(make(), counts=8)
+    obs, info = env.reset(seed=0, options={"initial_state": [0.9, -0.1], "target": [0.5, 0.8]})
+    q = math.pi / 4
+    read = info["perturbation"]["encoder"]
+    assert read["counts"].tolist() == [1, -1]
+    np.testing.assert_allclose(read["angles"], [q, -q], rtol=1e-15)
+    np.testing.assert_allclose(obs[:4], [math.cos(q), math.sin(q), math.cos(-q), math.sin(-q)], atol=1e-7)
+    np.testing.assert_allclose(obs[10:] * math.pi, [0.5 - q, 0.8 + q], atol=1e-6)  # errors from the read angles
+    np.testing.assert_array_equal(info["state"][:2], [0.9, -0.1])  # the plant is untouched
+
+
+def test_encoder_reading_is_the_last_count_edge_below_the_angle() -> None:
+    counts = 4096
+    q = 2 * math.pi / counts
+    env = EncoderQuantization(make(), counts=counts)
+    observations, infos = run(env, actions(200, seed=3))
+    for obs, info in zip(observations, infos, strict=True):
+        for j in range(2):
+            theta = float(info["state"][j])
+            n = math.floor(theta / q)  # the hand rule, independently of the wrapper's arithmetic
+            assert info["perturbation"]["encoder"]["counts"][j] == n
+            assert n * q <= theta < (n + 1) * q
+            error = (info["target"][j] - n * q + math.pi) % (2 * math.pi) - math.pi
+            assert obs[10 + j] * math.pi == pytest.approx(error, abs=1e-6)
+        np.testing.assert_allclose(
+            np.arctan2(obs[[1, 3]], obs[[0, 2]]), wrap_angles(info["perturbation"]["encoder"]["angles"]), atol=1e-6
+        )
+
+
+def wrap_angles(x: np.ndarray) -> np.ndarray:
+    return (x + np.pi) % (2 * np.pi) - np.pi
+
+
+def test_encoder_differenced_speeds_are_the_difference_of_the_reported_angles() -> None:
+    env = EncoderQuantization(make(), counts=1024, differenced_speeds=True)
+    observations, infos = run(env, actions(300, seed=4))
+    angles = np.unwrap(decoded_angles(observations), axis=0)
+    expected = np.diff(angles, axis=0) / env.unwrapped.dt
+    speeds = observations[:, 4:6] * env.unwrapped.speed_scale
+    np.testing.assert_array_equal(speeds[0], [0.0, 0.0])  # no earlier reading at reset
+    np.testing.assert_allclose(speeds[1:], expected, atol=1e-4)  # float32 angles and speeds
+    q_over_dt = 2 * math.pi / 1024 / env.unwrapped.dt
+    np.testing.assert_allclose(speeds / q_over_dt, np.round(speeds / q_over_dt), atol=1e-4)  # whole counts per step
+    true_speeds = states(infos)[1:, 2:]
+    assert np.max(np.abs(speeds[1:] - true_speeds)) > 0.5 * q_over_dt  # they are not the plant's
+
+
+def test_encoder_true_speeds_are_the_plants() -> None:
+    acts = actions(100, seed=5)
+    obs, infos = run(EncoderQuantization(make(), counts=4096, differenced_speeds=False), acts)
+    obs_ref, _ = run(make(), acts)
+    np.testing.assert_array_equal(obs[:, 4:6], obs_ref[:, 4:6])
+    np.testing.assert_allclose(obs[:, 4:6] * 10.0, states(infos)[:, 2:], rtol=1e-6, atol=1e-6)
+
+
+def test_encoder_is_reproducible_and_stacks_in_the_loop_order() -> None:
+    def stack() -> gym.Env:
+        return apply_perturbations(make(), encoder_counts=2048, angle_sigma=1e-3, observation_delay=1, action_delay=1)
+
+    env = stack()
+    assert [type(w).__name__ for w in (env, env.env, env.env.env, env.env.env.env)] == [
+        "ObservationDelay",
+        "ObservationNoise",
+        "EncoderQuantization",
+        "ActionDelay",
+    ]
+    acts = actions(80, seed=6)
+    obs_a, info_a = run(stack(), acts, seed=11)
+    obs_b, _ = run(stack(), acts, seed=11)
+    np.testing.assert_array_equal(obs_a, obs_b)
+    assert {"encoder", "observation_noise", "observation_delay", "action_delay"} <= set(info_a[-1]["perturbation"])
+    # A very fine encoder with true speeds is no perturbation at all.
+    obs_fine, _ = run(EncoderQuantization(make(), counts=10**9, differenced_speeds=False), acts)
+    obs_ref, _ = run(make(), acts)
+    np.testing.assert_allclose(obs_fine, obs_ref, atol=2e-7)
+
+
+def test_encoder_on_the_goal_env_reads_observation_and_achieved_goal_alike() -> None:
+    acts = actions(60, seed=7)
+    box_obs, _ = run(EncoderQuantization(make(), counts=512), acts)
+    goal = EncoderQuantization(gym.make("Underactuated2RGoal-v0"), counts=512)
+    obs, _ = goal.reset(seed=0, options=TASK)
+    for a in acts:
+        obs, _, _, _, _ = goal.step(a)
+    np.testing.assert_array_equal(obs["observation"], obs["achieved_goal"])
+    np.testing.assert_allclose(obs["observation"], box_obs[-1][:6], atol=1e-7)
+
+
+@pytest.mark.parametrize(
+    ("build", "message"),
+    [
+        (lambda e: EncoderQuantization(e, counts=3), "encoder counts"),
+        (lambda e: EncoderQuantization(e, counts=4096.0), "encoder counts"),
+        (lambda e: EncoderQuantization(e, counts=-4096), "encoder counts"),
+        (lambda e: EncoderQuantization(e, differenced_speeds="tachometer"), "differenced_speeds"),
+        (lambda e: EncoderQuantization(ObservationNoise(e, 0.01)), "below ObservationNoise"),
+        (lambda e: EncoderQuantization(ObservationDelay(e, 1)), "below ObservationDelay"),
+        (lambda e: apply_perturbations(e, encoder_counts=-1), "encoder_counts"),
+        (lambda e: apply_perturbations(e, encoder_counts=1.5), "encoder_counts"),
+        (lambda e: apply_perturbations(e, encoder_counts=4.5), "encoder_counts"),
+        (
+            lambda e: EncoderQuantization(gym.wrappers.FlattenObservation(gym.make("Underactuated2RGoal-v0"))),
+            "Box observation",
+        ),
+    ],
+)
+def test_bad_encoder_arguments_name_the_field(build, message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        build(make())
+
+
+def test_realistic_rig_is_the_arm_it_describes_and_reproducible() -> None:
+    def rollout(seed: int) -> tuple[np.ndarray, list[dict]]:
+        env = realistic_rig(make(), torque_sigma=0.05)
+        obs, info = env.reset(seed=seed)
+        observations, infos = [obs], [info]
+        for k in range(12):
+            obs, *_, info = env.step(np.array([0.8 if k == 0 else 0.0], dtype=np.float32))
+            observations.append(obs)
+            infos.append(info)
+        return np.array(observations), infos
+
+    first, infos = rollout(5)
+    again, _ = rollout(5)
+    np.testing.assert_array_equal(first, again)
+    plant = ArmParameters()
+    env = realistic_rig(make())
+    env.reset(seed=0)
+    params = env.unwrapped.params
+    assert (params.b2, params.coulomb2) == (1e-3, 1e-3)
+    assert params.m2 == pytest.approx(1.05 * plant.m2)
+    # The first command reaches the plant three steps later (30 ms), the torque noise on top.
+    applied = [i["perturbation"]["action_delay"]["applied_action"] for i in infos[1:]]
+    assert applied[:3] == [0.0, 0.0, 0.0] and applied[3] == pytest.approx(0.8)
+    # Angles in whole counts of 2 pi / 4096 (floor), taken from the plant's true state.
+    quantum = 2 * math.pi / 4096
+    for info in infos:
+        state = info["state"]
+        read = info["perturbation"]["encoder"]["angles"]
+        assert np.all(state[:2] - read >= 0) and np.all(state[:2] - read < quantum)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"delay_steps": -1}, "delay_steps"),
+        ({"delay_steps": 1.5}, "delay_steps"),
+        ({"counts": -4096}, "encoder_counts"),
+        ({"b2": -1.0}, "b2"),
+    ],
+)
+def test_realistic_rig_rejects_bad_values(kwargs: dict, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        realistic_rig(make(), **kwargs)

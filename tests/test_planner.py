@@ -115,6 +115,37 @@ def test_H_identification_from_one_noiseless_cycle() -> None:
     assert np.allclose(model.coefficients()[:3], plant.coefficients()[:3], rtol=0.01)
 
 
+@pytest.mark.parametrize(("b2", "coulomb2"), [(1e-3, 1e-3), (1e-3, 0.0), (0.0, 1e-3), (3e-3, 5e-4)])
+def test_passive_friction_identified_with_H_from_noiseless_cycles(b2: float, coulomb2: float) -> None:
+    # The plans ignore the friction; the plant has it. Three cycles, as the expert would run them.
+    plant = PARAMS.replace(b2=b2, coulomb2=coulomb2)
+    d = PARAMS.coefficients()[2]
+    planner = CyclePlanner(PARAMS, 0.01, 5.0, library=default_library(PARAMS.H))
+    est = HEstimator(PARAMS.H, friction=True, coulomb_velocity=PARAMS.coulomb_velocity)
+    for x0, target in [((0.0, 0.5), (0.5, 0.8)), ((0.3, -0.9), (-0.2, -0.4)), ((1.0, 2.0), (1.4, 1.2))]:
+        start = np.array([*x0, 0.0, 0.0])
+        plan = planner.plan(start, np.array(target))
+        coefficients = plan.coefficients @ basis_matrix(8) / plan.period**2
+        states, _ = rollout_acceleration_polynomial_zoh(plant, start, coefficients, plan.period, 0.01, 8)
+        est.update(states, 0.01, plan.states, PARAMS.H, (0.0, 0.0))
+    assert est.estimate == pytest.approx(plant.H, rel=1e-3)
+    beta, gamma = est.friction_estimate
+    assert beta == pytest.approx(b2 / d, abs=0.1 * 0.0667)
+    assert gamma == pytest.approx(coulomb2 / d, abs=0.1 * 0.0667)
+
+
+def test_friction_fit_is_off_by_default_and_implausible_friction_is_rejected() -> None:
+    states, _ = _one_cycle(PARAMS.replace(b2=0.05))  # beta = 3.3 /s: beyond max_friction = 2
+    plain = HEstimator(PARAMS.H)
+    plain.update(states, 0.01)
+    assert plain.friction_estimate == (0.0, 0.0)
+    est = HEstimator(PARAMS.H, friction=True)
+    est.update(states, 0.01)
+    assert est.friction_estimate == (0.0, 0.0) and "implausible" in est.last_fault
+    with pytest.raises(ValueError, match="max_friction"):
+        HEstimator(PARAMS.H, friction=True, max_friction=0.0)
+
+
 def test_H_estimator_rejects_nonsense() -> None:
     est = HEstimator(PARAMS.H)
     states, _ = _one_cycle(PARAMS.scaled(l1=4.0, lc2=1.0))  # H four times nominal: outside the clamp

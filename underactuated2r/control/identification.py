@@ -11,6 +11,14 @@ from 0 to t leaves::
 
 It needs no accelerations, so measured positions and speeds suffice. ``H`` is the least
 squares slope over all samples of a cycle, accumulated over cycles.
+
+Bearing friction on the passive joint, ``f2 = b2 dtheta2 + coulomb2 tanh(dtheta2 / v_c)``,
+adds ``-f2 / d`` to ``ddphi`` (``d = I2 + m2 lc2^2``), and integrates to two more regressors:
+``beta (theta2(t) - theta2(0))``, exact, and ``gamma int_0^t tanh(dtheta2 / v_c) dt``, with
+``beta = b2 / d`` and ``gamma = coulomb2 / d``. ``HEstimator(friction=True)`` fits
+``(H, beta, gamma)`` together in the same least squares, so friction never biases ``H``.
+The base's angular momentum balance of ``InertiaEstimator`` is untouched by the passive
+joint's friction: it is internal to the arm.
 """
 
 from __future__ import annotations
@@ -21,11 +29,12 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.integrate import cumulative_simpson
 
-from underactuated2r._validate import positive
+from underactuated2r._validate import nonnegative, positive
 
 __all__ = [
     "HEstimator",
     "InertiaEstimator",
+    "friction_regressors",
     "integral_regressors",
     "momentum_regressors",
 ]
@@ -49,27 +58,69 @@ def integral_regressors(states: ArrayLike, dt: float) -> tuple[FloatArray, Float
     return dphi - dphi[0], (boundary - boundary[0]) + integral
 
 
+def friction_regressors(states: ArrayLike, dt: float, coulomb_velocity: float) -> FloatArray:
+    """``(n, 2)`` columns ``theta2 - theta2(0)`` (unwrapped) and ``int_0^t tanh(dtheta2 / v_c) dt``.
+
+    With them ``y = -H g - beta col0 - gamma col1`` (see the module docstring).
+    """
+    x = np.asarray(states, dtype=np.float64)
+    if x.ndim != 2 or x.shape[1] != 4 or x.shape[0] < 3:
+        raise ValueError(f"states must have shape (n >= 3, 4), got {x.shape}")
+    theta2 = np.unwrap(x[:, 1])
+    coulomb = cumulative_simpson(np.tanh(x[:, 3] / coulomb_velocity), dx=dt, initial=0.0)
+    return np.stack([theta2 - theta2[0], coulomb], axis=1)
+
+
 class HEstimator:
-    """Accumulating least-squares estimate of ``H`` with a plausibility clamp.
+    """Accumulating least-squares estimate of ``H`` (and of the passive joint's friction) with plausibility checks.
 
     Args:
         nominal: the model's ``H``; the estimate starts there and falls back to it.
         bounds: (low, high) factors of ``nominal`` outside which a fit is rejected.
         min_excitation: smallest ``sum g^2`` (rad^2/s^2) a cycle must bring to count.
+        friction: also fit ``beta = b2 / d`` and ``gamma = coulomb2 / d`` (see the module).
+        nominal_friction: ``(beta, gamma)`` of the model, where the fit starts and falls back to.
+        coulomb_velocity: the model's ``v_c`` (rad/s) of the Coulomb term's smoothing.
+        max_friction: a cycle whose ``beta`` (1/s) or ``gamma`` (rad/s^2) fit exceeds this,
+            or falls below ``-max_friction / 10``, is rejected.
+        friction_prior: ridge weight (in units of ``sum g^2``) pulling the friction towards
+            ``nominal_friction`` where a cycle does not tell viscous from Coulomb friction.
     """
 
-    def __init__(self, nominal: float, bounds: tuple[float, float] = (0.5, 2.0), min_excitation: float = 1e-2) -> None:
+    def __init__(
+        self,
+        nominal: float,
+        bounds: tuple[float, float] = (0.5, 2.0),
+        min_excitation: float = 1e-2,
+        *,
+        friction: bool = False,
+        nominal_friction: tuple[float, float] = (0.0, 0.0),
+        coulomb_velocity: float = 0.01,
+        max_friction: float = 2.0,
+        friction_prior: float = 1e-3,
+    ) -> None:
         positive("nominal H", nominal)
         if not 0 < bounds[0] < 1 < bounds[1]:
             raise ValueError(f"bounds must satisfy 0 < low < 1 < high, got {bounds!r}")
         self.nominal, self.bounds, self.min_excitation = float(nominal), bounds, float(min_excitation)
+        self.friction = bool(friction)
+        self.nominal_friction = (
+            nonnegative("nominal_friction beta", nominal_friction[0]),
+            nonnegative("nominal_friction gamma", nominal_friction[1]),
+        )
+        self.coulomb_velocity = positive("coulomb_velocity", coulomb_velocity)
+        self.max_friction = positive("max_friction", max_friction)
+        self.friction_prior = nonnegative("friction_prior", friction_prior)
         self.fell_back = False
         self.reset()
 
     def reset(self) -> None:
         self._gg = 0.0
         self._gy = 0.0
+        self._gram = np.zeros((3, 3))
+        self._rhs = np.zeros(3)
         self.estimate = self.nominal
+        self.friction_estimate = self.nominal_friction
         self.cycles = 0
         self.last_fault = ""
 
@@ -79,8 +130,9 @@ class HEstimator:
         dt: float,
         reference_states: ArrayLike | None = None,
         reference_H: float | None = None,
+        reference_friction: tuple[float, float] | None = None,
     ) -> float:
-        """Add one cycle's measured states (n, 4) sampled every ``dt``; returns the current estimate.
+        """Add one cycle's measured states (n, 4) sampled every ``dt``; returns the current estimate of ``H``.
 
         With ``reference_states``, the planned trajectory of the same cycle on a model whose
         ``H`` is ``reference_H``, the quadrature bias of the fit is measured on the plan and
@@ -88,8 +140,12 @@ class HEstimator:
         bias of a few 1e-4, which is the whole error budget when the model is right.
 
         ``fell_back`` tells whether this update rejected the cycle and returned to nominal.
+        With ``friction``, ``reference_friction`` is the plan model's ``(beta, gamma)``
+        (default ``nominal_friction``) and ``friction_estimate`` is updated too.
         """
         self.fell_back = False
+        if self.friction:
+            return self._update_with_friction(states, dt, reference_states, reference_H, reference_friction)
         try:
             y, g = integral_regressors(states, dt)
             bias = 0.0
@@ -117,6 +173,64 @@ class HEstimator:
         self.cycles += 1
         self.estimate = self._gy / self._gg
         return self.estimate
+
+    def _update_with_friction(
+        self,
+        states: ArrayLike,
+        dt: float,
+        reference_states: ArrayLike | None,
+        reference_H: float | None,
+        reference_friction: tuple[float, float] | None,
+    ) -> float:
+        def regression(x: ArrayLike) -> tuple[FloatArray, FloatArray]:
+            y, g = integral_regressors(x, dt)
+            columns = np.column_stack([g, friction_regressors(x, dt, self.coulomb_velocity)])
+            return -columns, y
+
+        try:
+            G, y = regression(states)
+            bias = np.zeros(3)
+            if reference_states is not None and reference_H is not None:
+                used = np.array([reference_H, *(reference_friction or self.nominal_friction)])
+                Gr, yr = regression(reference_states)
+                bias = self._solve(Gr.T @ Gr, Gr.T @ yr) - used
+        except (ValueError, np.linalg.LinAlgError) as exc:
+            self.last_fault = f"H identification skipped: {exc}"
+            return self.estimate
+        gram, rhs = G.T @ G, G.T @ y
+        if not (np.all(np.isfinite(gram)) and np.all(np.isfinite(rhs)) and np.all(np.isfinite(bias))):
+            self.last_fault = "cycle not exciting enough to identify H"
+            return self.estimate
+        if gram[0, 0] < self.min_excitation:
+            self.last_fault = "cycle not exciting enough to identify H"
+            return self.estimate
+        cycle_fit = self._solve(gram, rhs) - bias
+        low, high = self.bounds[0] * self.nominal, self.bounds[1] * self.nominal
+        if not low <= cycle_fit[0] <= high:
+            self.reset()
+            self.fell_back = True
+            self.last_fault = f"H fit {cycle_fit[0]:.4g} outside [{low:.4g}, {high:.4g}]: back to nominal"
+            return self.estimate
+        if np.any(cycle_fit[1:] > self.max_friction) or np.any(cycle_fit[1:] < -0.1 * self.max_friction):
+            # Implausible friction: the cycle still informs H, through a fit without friction.
+            self.last_fault = f"friction fit {cycle_fit[1:]} implausible: cycle used for H only"
+            gram = gram.copy()
+            gram[1:, :] = gram[:, 1:] = 0.0
+            cycle_fit = np.array([cycle_fit[0], *self.friction_estimate])
+        self._gram += gram
+        self._rhs += gram @ cycle_fit
+        self.cycles += 1
+        fit = self._solve(self._gram, self._rhs)
+        self.estimate = float(fit[0])
+        self.friction_estimate = (max(float(fit[1]), 0.0), max(float(fit[2]), 0.0))
+        return self.estimate
+
+    def _solve(self, gram: FloatArray, rhs: FloatArray) -> FloatArray:
+        """Least squares with a ridge on the friction pulling it to ``nominal_friction``."""
+        ridge = self.friction_prior * max(gram[0, 0], self.min_excitation)
+        prior = np.array([0.0, *self.nominal_friction])
+        A = gram + np.diag([0.0, ridge, ridge])
+        return np.linalg.solve(A, rhs + np.diag([0.0, ridge, ridge]) @ prior)
 
     def in_bounds(self, H: float) -> bool:
         """Whether ``H`` is finite and inside ``bounds`` times the nominal value."""

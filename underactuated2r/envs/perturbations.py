@@ -7,6 +7,7 @@ The categories are the usual ones of robustness benchmarks for underactuated arm
 | model mismatch, fixed | env kwargs (``m2=0.55``) or ``params=ArmParameters().scaled(m2=1.1)`` | — (``env.unwrapped.params``) |
 | domain randomisation | ``DomainRandomization``: scale factors or values drawn per episode | ``domain_randomization`` |
 | passive-joint friction | env kwargs ``b2`` (viscous) and ``coulomb2`` (Coulomb), or randomised by ``DomainRandomization`` ``values`` | — |
+| encoder | ``EncoderQuantization``: angles quantised to ``counts`` per turn, speeds differenced or true | ``encoder`` |
 | measurement noise | ``ObservationNoise``: Gaussian on angles and speeds | ``observation_noise`` |
 | actuator noise | ``ActionNoise``: Gaussian torque noise (N m) | ``action_noise`` |
 | actuator lag | ``ActuatorLag``: first-order lag (time constant or responsiveness) | ``actuator_lag`` |
@@ -47,9 +48,11 @@ __all__ = [
     "ActuatorLag",
     "Disturbance",
     "DomainRandomization",
+    "EncoderQuantization",
     "ObservationDelay",
     "ObservationNoise",
     "apply_perturbations",
+    "realistic_rig",
 ]
 
 _PARAMETER_NAMES = tuple(f.name for f in dataclasses.fields(ArmParameters))
@@ -181,6 +184,111 @@ class DomainRandomization(_Perturbation):
 
     def _info(self, info: dict[str, Any]) -> dict[str, Any]:
         return self._report(info, {"draw": dict(self.factors), "H": self.base.params.H})
+
+
+def _observation_kind(env: gym.Env, wrapper: str) -> bool:
+    """Whether ``env`` has the goal env's ``Dict`` observation (else the (12,) Box); anything else raises."""
+    space = env.observation_space
+    goal_conditioned = isinstance(space, spaces.Dict)
+    box = isinstance(space, spaces.Box) and space.shape == (12,)
+    goal = goal_conditioned and set(space.spaces) == {"observation", "achieved_goal", "desired_goal"}
+    if not (box or goal):
+        raise ValueError(
+            f"{wrapper} needs the (12,) Box observation of Underactuated2R-v0 "
+            "or the Dict observation of Underactuated2RGoal-v0"
+        )
+    return goal_conditioned
+
+
+class EncoderQuantization(_Perturbation):
+    """Incremental encoders on both joints: angles read in whole counts, speeds differenced from them or true.
+
+    Each angle reads ``floor(theta / q) * q`` with ``q = 2 pi / counts``: an incremental
+    encoder reports the last count edge it has passed, so the reading is never above the
+    angle and up to one count below it. The errors in the observation are derived from
+    the read angles, as a controller computing them from its encoder would.
+
+    ``differenced_speeds``:
+
+    - ``True``: the backward difference of the read angles over ``dt``, the way a
+      board without tachometers gives them; 0 at reset, where there is no earlier reading
+      (the env starts at rest). It takes values in multiples of ``q / dt``.
+    - ``False``: the plant's speeds (a tachometer), untouched.
+
+    Reported speeds saturate like the env's. ``info["perturbation"]["encoder"]`` holds the
+    counts read (``counts``, integers, of the unwrapped angles), the read ``angles`` (rad)
+    and the reported ``speeds`` (rad/s). The encoder draws nothing, so it needs no seed.
+
+    It reads the plant (``info["state"]``), so it must sit below ``ObservationNoise`` and
+    ``ObservationDelay`` (as ``apply_perturbations`` puts it): a later noise or delay then
+    acts on the encoder's readings, as on a real loop. Built on top of either, it raises.
+    """
+
+    key = "encoder"
+
+    def __init__(self, env: gym.Env, counts: int = 4096, differenced_speeds: bool = True) -> None:
+        super().__init__(env)
+        self._goal_conditioned = _observation_kind(env, "EncoderQuantization")
+        self.counts = integer("encoder counts (per turn)", counts, low=4, high=10**9)
+        if not isinstance(differenced_speeds, (bool, np.bool_)):
+            raise ValueError(f"differenced_speeds must be True or False, got {differenced_speeds!r}")
+        self.differenced_speeds = bool(differenced_speeds)
+        self.speeds = "difference" if self.differenced_speeds else "true"
+        inner = env
+        while isinstance(inner, gym.Wrapper):
+            if isinstance(inner, (ObservationNoise, ObservationDelay)):
+                raise ValueError(
+                    f"EncoderQuantization reads the plant's angles, so it must wrap the env below {type(inner).__name__}, "
+                    "not above it (apply_perturbations stacks them in that order)"
+                )
+            inner = inner.env
+        self.quantum = 2.0 * math.pi / self.counts
+        self._previous = np.zeros(2)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
+        obs, info = self.env.reset(seed=seed, options=options)
+        return self._read(obs, info, first=True)
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        obs, info = self._read(obs, info, first=False)
+        return obs, reward, terminated, truncated, info
+
+    def _read(self, obs: Any, info: dict[str, Any], *, first: bool) -> tuple[Any, dict[str, Any]]:
+        state = np.asarray(info["state"], dtype=np.float64)
+        counts = np.floor(state[:2] / self.quantum)
+        angles = counts * self.quantum
+        if self.speeds == "true":
+            speeds = state[2:].copy()
+        elif first:
+            speeds = np.zeros(2)
+        else:
+            # Counts of the unwrapped angles: a turn through +-pi is no jump of 2 pi in the difference.
+            speeds = (counts - self._previous) * self.quantum / self.base.dt
+        self._previous = counts
+        limit = self.base.max_speed
+        speeds = np.clip(speeds, -limit, limit)
+        self._report(info, {"counts": counts.astype(np.int64), "angles": angles, "speeds": speeds})
+        arm = np.array(
+            [
+                math.cos(angles[0]),
+                math.sin(angles[0]),
+                math.cos(angles[1]),
+                math.sin(angles[1]),
+                speeds[0] / self.base.speed_scale,
+                speeds[1] / self.base.speed_scale,
+            ]
+        )
+        if self._goal_conditioned:
+            read = arm.astype(np.float32)
+            return {**obs, "observation": read, "achieved_goal": read.copy()}, info
+        out = np.asarray(obs, dtype=np.float64).copy()
+        out[:6] = arm
+        target = self.base.target
+        for j in range(2):
+            error = (target[j] - angles[j] + math.pi) % (2.0 * math.pi) - math.pi
+            out[10 + j] = error / math.pi
+        return out.astype(np.float32), info
 
 
 class ObservationNoise(_Perturbation):
@@ -476,14 +584,20 @@ def apply_perturbations(
     action_delay: int = 0,
     observation_delay: int = 0,
     disturbance: Mapping[str, Any] | None = None,
+    encoder_counts: int = 0,
+    encoder_differenced_speeds: bool = True,
 ) -> gym.Env:
     """Wrap ``env`` with the perturbations asked for, in the order of a real loop; none asked for: ``env`` itself.
 
     Innermost first: the plant (``DomainRandomization``, ``Disturbance``), the
     actuator (``ActuatorLag``, then ``ActionNoise``, then the transport delay
-    ``ActionDelay``), the sensor (``ObservationNoise``, then
-    ``ObservationDelay``). ``disturbance`` holds ``Disturbance``'s arguments.
+    ``ActionDelay``), the sensor (``EncoderQuantization``, then ``ObservationNoise``, then
+    ``ObservationDelay``). ``disturbance`` holds ``Disturbance``'s arguments;
+    ``encoder_counts`` (0: no encoder, else >= 4 counts per turn) and
+    ``encoder_differenced_speeds`` are ``EncoderQuantization``'s. The encoder comes first on the sensor side because it is the
+    transducer: noise then corrupts its readings and a delay holds them back.
     """
+    encoder_counts = integer("encoder_counts (0: no encoder)", encoder_counts, low=0, high=10**9)
     if scales or values:
         env = DomainRandomization(env, scales=scales, values=values)
     if disturbance:
@@ -494,8 +608,45 @@ def apply_perturbations(
         env = ActionNoise(env, torque_sigma)
     if action_delay:
         env = ActionDelay(env, action_delay)
+    if encoder_counts:
+        env = EncoderQuantization(env, encoder_counts, encoder_differenced_speeds)
     if angle_sigma or speed_sigma:
         env = ObservationNoise(env, angle_sigma, speed_sigma)
     if observation_delay:
         env = ObservationDelay(env, observation_delay)
     return env
+
+
+def realistic_rig(
+    env: gym.Env,
+    *,
+    counts: int = 4096,
+    differenced_speeds: bool = True,
+    delay_steps: int = 3,
+    b2: float = 1e-3,
+    coulomb2: float = 1e-3,
+    mass_scale: float = 1.05,
+    torque_sigma: float = 0.0,
+) -> gym.Env:
+    """A bench arm's imperfections at once, stacked in a real loop's order by ``apply_perturbations``.
+
+    The plant carries passive-bearing friction (``b2`` N m s/rad, ``coulomb2`` N m) and a
+    passive link ``mass_scale`` times heavier than nominal (``DomainRandomization`` with
+    fixed values, so ``env.unwrapped.params`` is the rig's arm after each reset); the
+    actuator adds Gaussian torque noise ``torque_sigma`` (N m) and a transport delay of
+    ``delay_steps`` control steps (30 ms at the default ``dt``); the sensors are
+    ``counts``-count encoders with speeds differenced from them (``differenced_speeds``).
+    The defaults are the combined condition of the project's rig benchmark. A controller
+    must be given the nominal model (``params=``), not the env's.
+    """
+    values = {"b2": finite("b2", b2, low=0.0), "coulomb2": finite("coulomb2", coulomb2, low=0.0)}
+    scales = {"m2": _check_number("mass_scale", mass_scale, 0.0, low_open=True)}
+    return apply_perturbations(
+        env,
+        scales=scales,
+        values={name: value for name, value in values.items() if value > 0},
+        torque_sigma=torque_sigma,
+        action_delay=integer("delay_steps", delay_steps, low=0),
+        encoder_counts=counts,
+        encoder_differenced_speeds=differenced_speeds,
+    )

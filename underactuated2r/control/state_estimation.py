@@ -1,0 +1,438 @@
+"""The expert's sensor front end: an extended Kalman filter on its own model, with prediction through the loop delay.
+
+``StateEstimator`` turns the measured state a controller decodes from each observation
+(encoder angles, and speeds that may be differenced from those angles) into a filtered
+state, and rolls that state forward through the torques already commanded but not yet
+acting (Smith-predictor style), so that a controller plans from where the arm will be
+when its next torque acts.
+
+Use, once per control step::
+
+    est = StateEstimator(params, dt, delay_steps=k)
+    x = est.reset(measured_state)               # at the episode's first observation
+    # every step: filter, predict, decide, tell the estimator what was commanded
+    x = est.update(measured_state)               # the torque applied meanwhile comes from the queue
+                                                 # (update(None) for a step whose reading was lost)
+    x_at_action = est.predicted_state()          # = x when k = 0
+    torque = controller(x_at_action)
+    est.commanded(torque)
+
+Model. The state is ``[theta1, theta2, dtheta1, dtheta2]``. Prediction is the model's
+discrete flow ``underactuated2r.model.step`` (RK4 with ``substeps``, torque held over
+``dt``), linearised by ``model.step_jacobians`` at the previous estimate. The model's
+error is an unknown acceleration on each joint, white over the step, of standard
+deviation ``sigma_j = sqrt(process_noise^2 + (model_error a_j)^2)`` (rad/s^2), with
+``a_j`` the joint's acceleration predicted over the step: ``process_noise`` covers what
+does not scale with the motion (bearing friction, a disturbance), ``model_error`` the
+relative error of masses and inertias, whose effect grows with the acceleration. Per
+joint ``Q = sigma_j^2 [[dt^4/3, dt^3/2], [dt^3/2, dt^2]]`` (white-noise acceleration:
+speed variance ``(sigma_j dt)^2`` per step). So the filter leans on its model where the
+arm moves slowly, at the end of a maneuver, and on the angles during one. The filtered
+angles are wrapped to ``(-pi, pi]``, like ``decode_observation``'s, and angle innovations
+are wrapped, so a reading across ``+-pi`` is no jump of ``2 pi``.
+
+Measurements. The two angles always, with standard deviation ``angle_noise`` (rad; the
+default is that of a 4096-count encoder's quantisation, ``q / sqrt(12)`` with
+``q = 2 pi / 4096``). The speeds, with ``speed_noise`` (rad/s), according to
+``speed_measurements``:
+
+- ``"use"``: always measurements;
+- ``"ignore"``: never (the filter infers the speeds from the angles and the model);
+- ``"auto"`` (default): ignored while every measured speed equals the backward
+  difference of the measured angles over ``dt`` (to float32 rounding: the tolerance is
+  ``SPEED_MATCH_ANGLE / dt + SPEED_MATCH_RELATIVE |speed|``), as differenced speeds do;
+  used from the first step where they differ while the arm moves, which a tachometer's
+  speeds do at once (their difference from the angles' is the acceleration's
+  ``a dt / 2`` and, under quantisation, up to ``q / dt``). The decision is kept until
+  ``reset``. Differenced speeds that something else corrupts afterwards (noise added to
+  them) no longer match and would be trusted: give ``"ignore"`` then.
+
+Exact state. ``angle_noise`` and ``speed_noise`` tiny (``EXACT``, 1e-12) with
+``speed_measurements="use"`` and ``process_noise > 0`` make the gain the identity to
+within ``noise^2 / process covariance``: ``update`` returns the measured state to ~1e-12,
+so a controller built for exact state behaves as before. ``exact_state_estimator(params,
+dt)`` builds that configuration.
+
+Delay. ``delay_steps = k`` is the total loop delay in control steps between a
+measurement and the torque it causes (``ActionDelay(k)``, ``ObservationDelay(k)`` or any
+split of ``k`` between them: they are the same loop). The estimator keeps the torques
+commanded with ``commanded``; at a measurement the ``k`` newest have not acted on the
+measured state yet, and the one before them is the torque applied over the interval
+that ended at this measurement, which ``update`` uses for its prediction unless it is
+given ``applied_torque``. ``reset`` queues ``k`` zero torques, as ``ActionDelay`` starts
+with. ``predicted_state()`` rolls the filtered state through the ``k`` queued torques:
+the state at which the next commanded torque will act.
+
+``resolution`` is what the sensors can resolve at the filtered state: 3 standard
+deviations of the filtered covariance per joint, the position one never below the
+measurement's own resolution ``sqrt(12) angle_noise`` (one count for an encoder), since
+a quantisation error is constant while the arm is still and does not average down the
+way the covariance assumes.
+
+Cost: one ``step_into``, one ``step_jacobians`` and a dozen 4x4 products per ``update``,
+a few tens of microseconds; ``predicted_state`` adds one ``step_into`` per delay step.
+"""
+
+from __future__ import annotations
+
+import collections
+import math
+from typing import Any, NamedTuple
+
+import numba
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from underactuated2r._validate import choice, finite, finite_array, integer, nonnegative
+from underactuated2r.model import STATE_DIM, ArmParameters, step_into, step_jacobians, validate_integration
+
+__all__ = [
+    "DEFAULT_ANGLE_NOISE",
+    "DEFAULT_MODEL_ERROR",
+    "DEFAULT_PROCESS_NOISE",
+    "DEFAULT_SPEED_NOISE",
+    "EXACT",
+    "RESOLUTION_SIGMAS",
+    "SPEED_MATCH_ANGLE",
+    "SPEED_MATCH_RELATIVE",
+    "SPEED_MEASUREMENTS",
+    "Resolution",
+    "StateEstimator",
+    "exact_state_estimator",
+]
+
+FloatArray = NDArray[np.float64]
+
+#: Standard deviation (rad) of a 4096-count encoder's quantisation error, uniform over one count.
+DEFAULT_ANGLE_NOISE = 2.0 * math.pi / 4096 / math.sqrt(12.0)
+#: Standard deviation (rad/s) of measured speeds when they are used (a good tachometer).
+DEFAULT_SPEED_NOISE = 1e-3
+#: Standard deviation (rad/s^2) of the model's acceleration error that does not scale with the motion:
+#: bearing friction of 1e-3 N m on the passive joint is ~0.07 rad/s^2 on the nominal arm.
+DEFAULT_PROCESS_NOISE = 0.3
+#: Relative error of the model's accelerations: mass and inertia errors of a few per cent.
+DEFAULT_MODEL_ERROR = 0.05
+#: Measurement noise (rad, rad/s) that makes the filter return its measurements.
+EXACT = 1e-12
+#: Standard deviations in ``resolution``.
+RESOLUTION_SIGMAS = 3.0
+#: Angle error (rad) allowed in the differenced-speed test: a float32 cos/sin pair decodes to ~1e-7 rad.
+SPEED_MATCH_ANGLE = 1e-6
+#: Relative speed error allowed in the differenced-speed test: float32 speeds carry ~6e-8.
+SPEED_MATCH_RELATIVE = 1e-6
+SPEED_MEASUREMENTS = ("auto", "use", "ignore")
+
+_TWO_PI = 2.0 * math.pi
+
+
+def _wrap(angle: FloatArray) -> FloatArray:
+    """Angles to ``[-pi, pi)``."""
+    return (angle + math.pi) % _TWO_PI - math.pi
+
+
+def _wrap_state(x: FloatArray) -> None:
+    """Angles of ``x`` to ``(-pi, pi]``, in place: the convention of ``decode_observation``."""
+    x[:2] = -_wrap(-x[:2])
+
+
+class Resolution(NamedTuple):
+    """What the sensors resolve, per joint: ``position`` (rad) and ``speed`` (rad/s), each ``(2,)``."""
+
+    position: FloatArray
+    speed: FloatArray
+
+
+class StateEstimator:
+    """Extended Kalman filter on the controller's model, with Smith-style prediction through the loop delay.
+
+    Args:
+        params: the controller's model of the arm (default: the nominal arm).
+        dt: control step (s).
+        substeps: RK4 substeps per control step of the prediction model.
+        angle_noise: measurement standard deviation of each angle (rad), in (0, pi].
+        speed_noise: measurement standard deviation of each speed (rad/s), > 0; used only
+            when the speeds are.
+        process_noise: standard deviation of the model's acceleration error that does not
+            scale with the motion (rad/s^2), >= 0.
+        model_error: relative error of the model's predicted accelerations, in [0, 1].
+        speed_measurements: ``"auto"``, ``"use"`` or ``"ignore"`` (module docstring).
+        delay_steps: total loop delay ``k`` (control steps) between a measurement and the
+            torque it causes, in [0, 1000].
+
+    See the module docstring for the model, the speed test, the delay bookkeeping and the
+    exact-state configuration.
+    """
+
+    def __init__(
+        self,
+        params: ArmParameters | None = None,
+        dt: float = 0.01,
+        substeps: int = 4,
+        *,
+        angle_noise: float = DEFAULT_ANGLE_NOISE,
+        speed_noise: float = DEFAULT_SPEED_NOISE,
+        process_noise: float = DEFAULT_PROCESS_NOISE,
+        model_error: float = DEFAULT_MODEL_ERROR,
+        speed_measurements: str = "auto",
+        delay_steps: int = 0,
+    ) -> None:
+        if params is not None and not isinstance(params, ArmParameters):
+            raise ValueError(f"params must be an ArmParameters, got {type(params).__name__}")
+        self.params = params or ArmParameters()
+        self.dt, self.substeps = validate_integration(dt, substeps)
+        self.angle_noise = finite("angle_noise (rad)", angle_noise, low=0.0, high=math.pi, low_open=True)
+        self.speed_noise = finite("speed_noise (rad/s)", speed_noise, low=0.0, low_open=True)
+        self.process_noise = nonnegative("process_noise (rad/s^2)", process_noise)
+        self.model_error = finite("model_error (relative)", model_error, low=0.0, high=1.0)
+        self.speed_measurements = choice("speed_measurements", speed_measurements, SPEED_MEASUREMENTS)
+        self.delay_steps = integer("delay_steps (control steps)", delay_steps, low=0, high=1000)
+        self._coefficients = self.params.coefficients()
+        dt_ = self.dt
+        self._Q_shape = np.array([[dt_**4 / 3.0, dt_**3 / 2.0], [dt_**3 / 2.0, dt_**2]])
+        self._noise = np.array([self.process_noise, self.model_error])
+        self._R_diag = np.array([self.angle_noise**2] * 2 + [self.speed_noise**2] * 2)
+        self._gain = np.zeros((STATE_DIM, STATE_DIM))
+        self._x = np.zeros(STATE_DIM)
+        self._x_prior = np.empty(STATE_DIM)
+        self._P = np.zeros((STATE_DIM, STATE_DIM))
+        self._pending: collections.deque[float] = collections.deque()
+        self._previous_angles = np.zeros(2)
+        self._previous_valid = True
+        self._speeds_independent = False
+        self._speeds_used = False
+        self.reset(np.zeros(STATE_DIM))
+
+    # ------------------------------------------------------------------ API
+    def reset(self, state: ArrayLike, covariance: ArrayLike | None = None) -> FloatArray:
+        """Start an episode at the measured ``state`` ``(4,)``; returns it (angles wrapped).
+
+        ``covariance`` ``(4, 4)`` is the initial uncertainty; default: the angles'
+        ``angle_noise^2`` and, for the speeds, the variance of one differenced reading,
+        ``2 (angle_noise / dt)^2``, or ``speed_noise^2`` when the speeds are used. Queues
+        ``delay_steps`` zero torques and forgets the ``"auto"`` speed decision.
+        """
+        x = finite_array("state", state, shape=(STATE_DIM,))
+        if covariance is None:
+            trusted = self.speed_measurements == "use"
+            speed_var = self.speed_noise**2 if trusted else 2.0 * (self.angle_noise / self.dt) ** 2
+            P = np.diag([self.angle_noise**2] * 2 + [speed_var] * 2)
+        else:
+            P = finite_array("covariance", covariance, shape=(STATE_DIM, STATE_DIM))
+            if not np.allclose(P, P.T, rtol=1e-9, atol=0.0) or np.any(np.linalg.eigvalsh(0.5 * (P + P.T)) < 0):
+                raise ValueError("covariance must be symmetric positive semi-definite")
+        self._x[:] = x
+        _wrap_state(self._x)
+        self._P[:] = 0.5 * (P + P.T)
+        self._previous_angles[:] = x[:2]
+        self._previous_valid = True
+        self._speeds_independent = False
+        self._speeds_used = self.speed_measurements == "use"
+        self._pending = collections.deque([0.0] * self.delay_steps)
+        return self._x.copy()
+
+    def update(self, measured_state: ArrayLike | None, applied_torque: float | None = None) -> FloatArray:
+        """Filter one new measurement ``[theta1, theta2, dtheta1, dtheta2]``; returns the filtered state.
+
+        ``applied_torque`` (N m) is the torque that acted over the interval that ended at
+        this measurement. Default: the one ``commanded`` ``delay_steps + 1`` calls ago,
+        which the queue holds; without such a command it must be given.
+
+        ``measured_state=None`` is a step without a measurement (a lost or non-finite
+        reading): the model predicts, the uncertainty grows, and the step's torque is
+        consumed as usual, so the queue stays in step with the plant.
+        """
+        z = None if measured_state is None else finite_array("measured_state", measured_state, shape=(STATE_DIM,))
+        queued = len(self._pending) > self.delay_steps
+        if applied_torque is None:
+            if not queued:
+                raise ValueError(
+                    "applied_torque must be given: no torque was commanded (commanded()) "
+                    f"delay_steps + 1 = {self.delay_steps + 1} updates ago"
+                )
+            u = self._pending.popleft()
+        else:
+            u = finite("applied_torque (N m)", applied_torque)
+            if queued:
+                self._pending.popleft()
+        self._predict(u)
+        if z is None:
+            _wrap_state(self._x)
+            self._previous_valid = False
+            return self._x.copy()
+        use_speeds = self._decide_speeds(z)
+        self._correct(z, use_speeds)
+        self._previous_angles[:] = z[:2]
+        self._previous_valid = True
+        return self._x.copy()
+
+    def commanded(self, torque: float) -> None:
+        """Record the torque (N m) just commanded; it acts on the plant ``delay_steps`` steps from now."""
+        self._pending.append(finite("torque (N m)", torque))
+
+    def predicted_state(self) -> FloatArray:
+        """The filtered state rolled forward through the ``delay_steps`` torques not yet acting (angles wrapped).
+
+        That is where the arm will be when the next commanded torque starts acting; with
+        ``delay_steps = 0`` it is the filtered state.
+        """
+        x = self._x.copy()
+        out = np.empty(STATE_DIM)
+        for k, u in enumerate(self._pending):
+            if k >= self.delay_steps:
+                break  # a command beyond the delay (commanded() called again before update) acts later still
+            step_into(self._coefficients, x, u, self.dt, self.substeps, out)
+            x, out = out, x
+        _wrap_state(x)
+        return x
+
+    # ----------------------------------------------------------- accessors
+    @property
+    def state(self) -> FloatArray:
+        """The filtered state (a copy)."""
+        return self._x.copy()
+
+    @property
+    def covariance(self) -> FloatArray:
+        """The filtered covariance ``(4, 4)`` (a copy)."""
+        return self._P.copy()
+
+    @property
+    def pending_torques(self) -> tuple[float, ...]:
+        """The commanded torques not yet applied at the last measurement, oldest first."""
+        return tuple(self._pending)
+
+    @property
+    def speeds_used(self) -> bool:
+        """Whether the measured speeds are treated as measurements (``"auto"``: its current decision)."""
+        return self._speeds_used
+
+    @property
+    def resolution(self) -> Resolution:
+        """``RESOLUTION_SIGMAS`` standard deviations of the filtered state per joint; positions floored at one count."""
+        sigma = np.sqrt(np.maximum(np.diag(self._P), 0.0))
+        position = np.maximum(RESOLUTION_SIGMAS * sigma[:2], math.sqrt(12.0) * self.angle_noise)
+        return Resolution(position=position, speed=RESOLUTION_SIGMAS * sigma[2:])
+
+    def settings(self) -> dict[str, Any]:
+        """The constructor's keyword arguments, so that a copy can be built."""
+        return {
+            "params": self.params,
+            "dt": self.dt,
+            "substeps": self.substeps,
+            "angle_noise": self.angle_noise,
+            "speed_noise": self.speed_noise,
+            "process_noise": self.process_noise,
+            "model_error": self.model_error,
+            "speed_measurements": self.speed_measurements,
+            "delay_steps": self.delay_steps,
+        }
+
+    # -------------------------------------------------------------- helpers
+    def _predict(self, u: float) -> None:
+        A = step_jacobians(self.params, self._x, u, self.dt, self.substeps)[0][0]
+        step_into(self._coefficients, self._x, u, self.dt, self.substeps, self._x_prior)
+        _propagate_covariance(self._P, A, self._x, self._x_prior, self._Q_shape, self.dt, self._noise)
+        self._x, self._x_prior = self._x_prior, self._x
+
+    def _decide_speeds(self, z: FloatArray) -> bool:
+        if self.speed_measurements != "auto":
+            return self._speeds_used
+        if not self._speeds_independent and self._previous_valid:
+            difference = _wrap(z[:2] - self._previous_angles) / self.dt
+            tolerance = SPEED_MATCH_ANGLE / self.dt + SPEED_MATCH_RELATIVE * np.abs(z[2:])
+            # At rest both are zero and say nothing; one clear mismatch says the speeds are measured.
+            self._speeds_independent = bool(np.any(np.abs(z[2:] - difference) > tolerance))
+        self._speeds_used = self._speeds_independent
+        return self._speeds_used
+
+    def _correct(self, z: FloatArray, use_speeds: bool) -> None:
+        _correct_in_place(self._x, self._P, z, self._R_diag, 4 if use_speeds else 2, self._gain)
+        _wrap_state(self._x)
+
+
+@numba.njit(cache=True, nogil=True)
+def _propagate_covariance(
+    P: FloatArray, A: FloatArray, x: FloatArray, x_next: FloatArray, shape: FloatArray, dt: float, noise: FloatArray
+) -> None:
+    """``P <- A P A^T + Q`` in place, ``Q`` per joint ``sigma_j^2 shape`` with ``sigma_j`` from the predicted acceleration.
+
+    ``noise`` is ``[process_noise, model_error]``; ``shape`` the 2x2 white-noise block.
+    """
+    AP = A @ P
+    P[:, :] = AP @ A.T
+    for j in range(2):
+        accel = (x_next[2 + j] - x[2 + j]) / dt
+        var = noise[0] ** 2 + (noise[1] * accel) ** 2
+        P[j, j] += var * shape[0, 0]
+        P[j, j + 2] += var * shape[0, 1]
+        P[j + 2, j] += var * shape[1, 0]
+        P[j + 2, j + 2] += var * shape[1, 1]
+
+
+@numba.njit(cache=True, nogil=True)
+def _correct_in_place(x: FloatArray, P: FloatArray, z: FloatArray, r: FloatArray, m: int, K: FloatArray) -> None:
+    """Kalman correction with the first ``m`` state components measured (noise variances ``r``), in place.
+
+    Angle innovations are wrapped to ``[-pi, pi)``. The covariance uses the Joseph form,
+    which stays symmetric positive semi-definite when the gain is close to the identity
+    (measurements far more precise than the prediction, the exact-state configuration).
+    ``K`` ``(4, 4)`` is scratch for the gain.
+    """
+    n = x.shape[0]
+    # Cholesky factor L of S = P[:m, :m] + diag(r[:m]).
+    L = np.zeros((m, m))
+    for i in range(m):
+        for j in range(i + 1):
+            acc = P[i, j] + (r[i] if i == j else 0.0)
+            for k in range(j):
+                acc -= L[i, k] * L[j, k]
+            L[i, j] = math.sqrt(acc) if i == j else acc / L[j, j]
+    # K = P[:, :m] S^-1: solve S K^T = P[:m, :] by forward and back substitution, column by column.
+    for c in range(n):
+        col = np.empty(m)
+        for i in range(m):
+            acc = P[i, c]
+            for k in range(i):
+                acc -= L[i, k] * col[k]
+            col[i] = acc / L[i, i]
+        for i in range(m - 1, -1, -1):
+            acc = col[i]
+            for k in range(i + 1, m):
+                acc -= L[k, i] * col[k]
+            col[i] = acc / L[i, i]
+        for i in range(m):
+            K[c, i] = col[i]
+    y = np.empty(m)
+    for i in range(m):
+        y[i] = z[i] - x[i]
+        if i < 2:
+            y[i] = (y[i] + math.pi) % (2.0 * math.pi) - math.pi
+    for c in range(n):
+        for i in range(m):
+            x[c] += K[c, i] * y[i]
+    # Joseph form: P <- (I - K H) P (I - K H)^T + K R K^T, H the first m rows of I.
+    IKH = np.eye(n)
+    for c in range(n):
+        for i in range(m):
+            IKH[c, i] -= K[c, i]
+    new = IKH @ P @ IKH.T
+    for a in range(n):
+        for b in range(n):
+            acc = 0.0
+            for i in range(m):
+                acc += K[a, i] * r[i] * K[b, i]
+            new[a, b] += acc
+    for a in range(n):
+        for b in range(n):
+            P[a, b] = 0.5 * (new[a, b] + new[b, a])
+
+
+def exact_state_estimator(params: ArmParameters | None = None, dt: float = 0.01, **overrides: Any) -> StateEstimator:
+    """A ``StateEstimator`` that returns its measurements (to ~1e-12): for sensors that give the exact state.
+
+    ``angle_noise = speed_noise = EXACT`` and ``speed_measurements="use"``; the delay
+    prediction still works (``delay_steps=`` among ``overrides``).
+    """
+    kwargs: dict[str, Any] = {"angle_noise": EXACT, "speed_noise": EXACT, "speed_measurements": "use"}
+    kwargs.update(overrides)
+    return StateEstimator(params, dt, **kwargs)
