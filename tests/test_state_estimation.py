@@ -12,6 +12,7 @@ import underactuated2r  # noqa: F401  (registers the env)
 from underactuated2r.control.state_estimation import (
     DEFAULT_ANGLE_NOISE,
     EXACT,
+    SensorFrontEnd,
     StateEstimator,
     exact_state_estimator,
 )
@@ -366,3 +367,62 @@ def test_bad_calls_name_the_argument() -> None:
     with pytest.raises(ValueError, match="applied_torque"):
         est.update(np.zeros(4), applied_torque=math.inf)
     np.testing.assert_array_equal(est.state, np.zeros(4))  # nothing half-applied
+
+
+# ------------------------------------------------------------------ the front end
+
+
+def drive(env: gym.Env, front: SensorFrontEnd, torques: np.ndarray, seed: int = 0) -> tuple[list, list, list]:
+    """Run ``torques`` through ``env`` with ``front`` observing; returns its outputs, the measured and true states."""
+    obs, info = env.reset(seed=seed)
+    front.reset()
+    outputs, measured, truth = [], [], []
+    for tau in torques:
+        z = decode_observation(obs)[0]
+        outputs.append(front.observe(z))
+        measured.append(z)
+        truth.append(info["state"])
+        a, applied = action(tau)
+        front.commanded(applied)
+        obs, _, _, _, info = env.step(a)
+    return outputs, measured, truth
+
+
+def test_front_end_passes_exact_state_through_unchanged() -> None:
+    front = SensorFrontEnd()
+    outputs, measured, _ = drive(make(), front, smooth_torques(200, 3, 2.0))
+    assert front.in_use == "exact"
+    np.testing.assert_array_equal(np.array(outputs), np.array(measured))
+    assert np.all(front.resolution.position == 0.0)
+
+
+@pytest.mark.parametrize("differenced", [True, False])
+def test_front_end_recognises_an_encoder_and_its_count(differenced: bool) -> None:
+    front = SensorFrontEnd()
+    env = EncoderQuantization(make(), COUNTS, differenced_speeds=differenced)
+    outputs, _, truth = drive(env, front, smooth_torques(300, 4, 1.5))
+    assert front.in_use == "encoder"
+    assert front.quantum == pytest.approx(QUANTUM, rel=1e-6)
+    assert np.all(front.resolution.position >= QUANTUM * (1 - 1e-9))
+    # After the switch the speeds come from the filter: far closer to the truth than a difference of counts.
+    e = state_error(np.array(outputs)[100:], np.array(truth)[100:])
+    assert rms(e[:, 2:]) < 0.1
+
+
+def test_front_end_predicts_exact_state_through_the_delay() -> None:
+    k = 3
+    front = SensorFrontEnd(dt=0.01, substeps=8, mode="exact", delay_steps=k)
+    outputs, _, truth = drive(ActionDelay(make(), k), front, smooth_torques(150, 5, 2.0))
+    e = state_error(np.array(outputs)[:-k], np.array(truth)[k:])
+    assert np.abs(e).max() <= 1e-5  # float32 observations, carried over k steps
+
+
+def test_front_end_rejects_bad_settings() -> None:
+    with pytest.raises(ValueError, match="sensors"):
+        SensorFrontEnd(mode="kalman")
+    with pytest.raises(ValueError, match="delay_steps"):
+        SensorFrontEnd(delay_steps=-1)
+    with pytest.raises(ValueError, match="delay_steps"):
+        SensorFrontEnd(delay_steps=1.5)
+    with pytest.raises(ValueError, match="encoder_counts"):
+        SensorFrontEnd(counts=2)

@@ -87,16 +87,20 @@ from underactuated2r._validate import choice, finite, finite_array, integer, non
 from underactuated2r.model import STATE_DIM, ArmParameters, step_into, step_jacobians, validate_integration
 
 __all__ = [
+    "COUNT_TOLERANCE",
     "DEFAULT_ANGLE_NOISE",
     "DEFAULT_MODEL_ERROR",
     "DEFAULT_PROCESS_NOISE",
     "DEFAULT_SPEED_NOISE",
     "EXACT",
+    "MIN_QUANTUM",
     "RESOLUTION_SIGMAS",
+    "SENSOR_MODES",
     "SPEED_MATCH_ANGLE",
     "SPEED_MATCH_RELATIVE",
     "SPEED_MEASUREMENTS",
     "Resolution",
+    "SensorFrontEnd",
     "StateEstimator",
     "exact_state_estimator",
 ]
@@ -203,13 +207,17 @@ class StateEstimator:
         self.reset(np.zeros(STATE_DIM))
 
     # ------------------------------------------------------------------ API
-    def reset(self, state: ArrayLike, covariance: ArrayLike | None = None) -> FloatArray:
+    def reset(
+        self, state: ArrayLike, covariance: ArrayLike | None = None, pending: ArrayLike | None = None
+    ) -> FloatArray:
         """Start an episode at the measured ``state`` ``(4,)``; returns it (angles wrapped).
 
         ``covariance`` ``(4, 4)`` is the initial uncertainty; default: the angles'
         ``angle_noise^2`` and, for the speeds, the variance of one differenced reading,
         ``2 (angle_noise / dt)^2``, or ``speed_noise^2`` when the speeds are used. Queues
-        ``delay_steps`` zero torques and forgets the ``"auto"`` speed decision.
+        ``pending``, the ``delay_steps`` torques (N m) commanded and still in flight, oldest
+        first (default: zeros, as ``ActionDelay`` starts), and forgets the ``"auto"`` speed
+        decision.
         """
         x = finite_array("state", state, shape=(STATE_DIM,))
         if covariance is None:
@@ -227,7 +235,11 @@ class StateEstimator:
         self._previous_valid = True
         self._speeds_independent = False
         self._speeds_used = self.speed_measurements == "use"
-        self._pending = collections.deque([0.0] * self.delay_steps)
+        if pending is None:
+            self._pending = collections.deque([0.0] * self.delay_steps)
+        else:
+            queue = finite_array("pending", pending, shape=(self.delay_steps,))
+            self._pending = collections.deque(float(u) for u in queue)
         return self._x.copy()
 
     def update(self, measured_state: ArrayLike | None, applied_torque: float | None = None) -> FloatArray:
@@ -436,3 +448,168 @@ def exact_state_estimator(params: ArmParameters | None = None, dt: float = 0.01,
     kwargs: dict[str, Any] = {"angle_noise": EXACT, "speed_noise": EXACT, "speed_measurements": "use"}
     kwargs.update(overrides)
     return StateEstimator(params, dt, **kwargs)
+
+
+#: How ``SensorFrontEnd`` treats the measurements (see its docstring).
+SENSOR_MODES = ("auto", "exact", "encoder")
+#: Smallest count (rad) ``"auto"`` takes for an encoder's: 62 832 counts per turn. Finer steps mean exact angles.
+MIN_QUANTUM = 1e-4
+#: Steps with a moving angle before ``"auto"`` decides the angles are quantised.
+MIN_MOVING_STEPS = 20
+#: Angle change (rad) below which a reading counts as unchanged: a float32 cos/sin pair decodes to ~1e-7.
+ANGLE_CHANGE = 1e-6
+#: How far (in counts) an encoder's angle steps may lie from whole counts: float32 decoding, ~1e-4 count.
+COUNT_TOLERANCE = 0.02
+
+
+class SensorFrontEnd:
+    """What a controller does with each measured state: take it as it is, or filter it, then predict through the delay.
+
+    Modes:
+
+    - ``"exact"``: the measured state is the state. With ``delay_steps = k`` it is rolled
+      forward on the model through the ``k`` torques commanded but not yet acting.
+    - ``"encoder"``: a ``StateEstimator`` filters the readings, with the angle noise of
+      ``counts`` counts per turn (default 4096) and its ``"auto"`` speed test, and predicts
+      through the delay.
+    - ``"auto"`` (default): ``"exact"`` until the readings show an encoder, then
+      ``"encoder"`` for the rest of the episode. The evidence is either speeds equal to
+      the backward difference of the angles while the arm moves, or ``MIN_MOVING_STEPS``
+      steps of motion in which every angle step is a whole number of one count of at
+      least ``MIN_QUANTUM`` (within ``COUNT_TOLERANCE``): exact angles move by amounts
+      that are no multiples of anything, an encoder's by whole counts. When ``counts`` is
+      not given, the count is the smallest step seen, rounded to a whole number per turn.
+
+    ``resolution`` is the dead band a controller should respect: zero for exact state,
+    the filter's ``resolution`` (at least one count) with an encoder.
+
+    Per control step: ``state = front.observe(measured)`` gives the state at which the
+    next torque will act, then ``front.commanded(torque)`` with the torque the plant will
+    receive. ``observe(None)`` is a step whose reading was lost.
+    """
+
+    def __init__(
+        self,
+        params: ArmParameters | None = None,
+        dt: float = 0.01,
+        substeps: int = 4,
+        *,
+        mode: str = "auto",
+        delay_steps: int = 0,
+        counts: int | None = None,
+        **estimator_options: Any,
+    ) -> None:
+        if params is not None and not isinstance(params, ArmParameters):
+            raise ValueError(f"params must be an ArmParameters, got {type(params).__name__}")
+        self.params = params or ArmParameters()
+        self.dt, self.substeps = validate_integration(dt, substeps)
+        self.mode = choice("sensors", mode, SENSOR_MODES)
+        self.delay_steps = integer("delay_steps (control steps)", delay_steps, low=0, high=1000)
+        self.counts = None if counts is None else integer("encoder_counts", counts, low=4, high=10**9)
+        unknown = set(estimator_options) - {"speed_noise", "process_noise", "model_error", "speed_measurements"}
+        if unknown:
+            raise ValueError(f"unknown estimator option(s) {sorted(unknown)}")
+        self.estimator_options = dict(estimator_options)
+        self._coefficients = self.params.coefficients()
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the episode: the next ``observe`` is its first reading."""
+        self.in_use = "encoder" if self.mode == "encoder" else "exact"
+        self.estimator: StateEstimator | None = None
+        self._pending: collections.deque[float] = collections.deque([0.0] * self.delay_steps)
+        self._previous: FloatArray | None = None
+        self._smallest_step = math.inf
+        self._steps: collections.deque[float] = collections.deque(maxlen=4 * MIN_MOVING_STEPS)
+        self._moving_steps = 0
+        self._differenced_steps = 0
+        self._first = True
+
+    @property
+    def quantum(self) -> float:
+        """The encoder count (rad) in use: from ``counts``, else the smallest angle step seen, else 4096 counts."""
+        if self.counts is not None:
+            return 2.0 * math.pi / self.counts
+        if math.isfinite(self._smallest_step) and self._smallest_step >= MIN_QUANTUM:
+            # An encoder has a whole number of counts per turn: this removes the float32 decoding error.
+            return 2.0 * math.pi / round(2.0 * math.pi / self._smallest_step)
+        return 2.0 * math.pi / 4096
+
+    @property
+    def resolution(self) -> Resolution:
+        if self.estimator is None:
+            return Resolution(position=np.zeros(2), speed=np.zeros(2))
+        return self.estimator.resolution
+
+    def observe(self, measured_state: ArrayLike | None) -> FloatArray:
+        """The state at which the next commanded torque will act, from this step's reading."""
+        z = None if measured_state is None else finite_array("measured_state", measured_state, shape=(STATE_DIM,))
+        if z is not None and self.mode == "auto" and self.in_use == "exact":
+            self._look_for_an_encoder(z)
+        if self.in_use == "encoder":
+            return self._filtered(z)
+        if z is None:  # exact state with a lost reading: predict from the last one
+            z = self._previous if self._previous is not None else np.zeros(STATE_DIM)
+        self._previous = z.copy()
+        self._first = False
+        return self._rolled(z)
+
+    def commanded(self, torque: float) -> None:
+        """The torque (N m) the plant will receive for this step, ``delay_steps`` steps from now."""
+        torque = finite("torque (N m)", torque)
+        if self.estimator is not None:
+            self.estimator.commanded(torque)
+        self._pending.append(torque)
+        if len(self._pending) > self.delay_steps:
+            self._pending.popleft()
+
+    def _rolled(self, x: FloatArray) -> FloatArray:
+        if not self.delay_steps:
+            return x.copy()
+        state, out = x.copy(), np.empty(STATE_DIM)
+        for u in self._pending:
+            step_into(self._coefficients, state, u, self.dt, self.substeps, out)
+            state, out = out, state
+        _wrap_state(state)
+        return state
+
+    def _filtered(self, z: FloatArray | None) -> FloatArray:
+        if self.estimator is None:
+            options = {"angle_noise": self.quantum / math.sqrt(12.0), **self.estimator_options}
+            self.estimator = StateEstimator(
+                self.params, self.dt, self.substeps, delay_steps=self.delay_steps, **options
+            )
+            start = z if z is not None else (self._previous if self._previous is not None else np.zeros(STATE_DIM))
+            self.estimator.reset(start, pending=np.array(self._pending, dtype=np.float64))
+            self._first = False
+            return self.estimator.predicted_state()
+        self.estimator.update(z)
+        return self.estimator.predicted_state()
+
+    def _look_for_an_encoder(self, z: FloatArray) -> None:
+        previous, self._previous = self._previous, z.copy()
+        if previous is None:
+            return
+        step = np.abs(_wrap(z[:2] - previous[:2]))
+        moving = step > ANGLE_CHANGE
+        if not np.any(moving):
+            return
+        self._moving_steps += 1
+        self._steps.extend(float(x) for x in step[moving])
+        self._smallest_step = min(self._smallest_step, float(np.min(step[moving])))
+        difference = _wrap(z[:2] - previous[:2]) / self.dt
+        tolerance = SPEED_MATCH_ANGLE / self.dt + SPEED_MATCH_RELATIVE * np.abs(z[2:])
+        if np.all(np.abs(z[2:] - difference) <= tolerance):
+            self._differenced_steps += 1
+        if self._differenced_steps >= 3 or self._quantised():
+            self.in_use = "encoder"
+
+    def _quantised(self) -> bool:
+        """Whether every angle step so far is a whole number of one count of at least ``MIN_QUANTUM``."""
+        if self._moving_steps < MIN_MOVING_STEPS or self._smallest_step < MIN_QUANTUM:
+            return False
+        counts = np.asarray(self._steps) / self._smallest_step
+        if np.max(np.abs(counts - np.round(counts))) > COUNT_TOLERANCE:
+            self._smallest_step = 0.0  # continuous steps: exact angles, and the test is over for the episode
+            return False
+        return True
