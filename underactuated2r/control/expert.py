@@ -15,37 +15,175 @@ Every cycle (iterative steering):
 
 Inside a tight tolerance and at rest the expert holds still. When no plan is found it
 brakes joint 1 to rest and tries again; it never raises in the middle of an episode.
+
+**Sensors and delay.** Each measurement goes through
+``underactuated2r.control.state_estimation.SensorFrontEnd`` first. Exact state passes
+through unchanged. With ``sensors="auto"`` (the default) an encoder is recognised from its
+readings (angles in whole counts, or speeds that are the difference of the angles) and
+from then on an extended Kalman filter on the expert's model gives the state. Told the
+loop delay (``delay_steps``, control steps between a measurement and the torque it
+causes), the expert plans and tracks from the state the model predicts for the moment its
+torque acts, through the torques it has already commanded (Smith-predictor style).
+
+**Dead band.** No correction cycle starts for an error the sensors cannot resolve: the
+expert holds when every joint's error lies within the larger of the hold tolerance and
+``DEAD_BAND_COUNTS`` (2) position resolutions of the front end, and its speed within the
+largest of the hold tolerance, the filter's 3-sigma speed and two resolutions per period.
+For exact state the resolution is zero and only the hold tolerances count; with an
+encoder the position resolution is at least one count.
+
+**Friction.** With ``identify_friction`` (default) the passive joint's viscous and
+Coulomb friction are fitted with ``H`` from each cycle (``HEstimator(friction=True)``), and
+the next plan and its tracking use them.
+
+**Real time** (``realtime=True``): no ``predict`` call runs a whole plan.
+Planning is incremental with a counted amount of work per call: the planner is a
+generator (``CyclePlanner.plan_steps``) that pauses whenever the kernel work charged in
+the current call reaches ``planning_budget``, and each ``predict`` resumes it once. The
+work is counted from the model's per-evaluation cost estimates and never timed, so where a
+plan pauses, and so the whole trajectory, is the same on every machine and under any load;
+a slow machine makes calls longer, never a different trajectory. A worker thread was the
+alternative: it would need a fixed hand-over step and a blocking join when late, and on a
+busy 2-core machine its hand-offs cost milliseconds themselves.
+
+- **Plan ahead.** When the plan being executed ends away from the target (an
+  intermediate target, or ``eta > 0``), the next cycle is planned during this one, from the
+  plan's own predicted end state ``plan.states[-1]`` and with the ``H`` estimate of this
+  cycle's start. When the plan ends at the target there is nothing to plan ahead: the
+  next cycle, if any, corrects a deviation that only the measurement at the cycle end
+  shows (a model error; a plan from ``plan.states[-1]``, the target at rest, would be the
+  null maneuver), so it is planned from that measurement, after the cycle-end decisions.
+- **Plans from a measured state** (the first cycle, corrections, retries) are made while
+  joint 1 holds. When the arm moves, a plan is made for the state the model predicts
+  ``planning_lead`` later under the hold law, and the cycle starts then at the earliest;
+  at rest, as soon as the plan is ready.
+- **Cycle start.** At most ``refine_iterations`` Gauss-Newton iterations, one rollout each
+  with the Jacobian computed with the plan, move the plan to start at the measured state
+  on the current model (this cycle's ``H`` update included, so the one-cycle lag of a plan
+  made ahead is corrected). A refinement that falls short is retried from its best
+  iterate at the next steps (``max_catch_ups``); then a plan made ahead is discarded and
+  the cycle planned from the measurement. With ``refine_iterations=0`` TVLQR tracks the
+  plan as made.
+- **Cycle-end decisions** are those of the synchronous expert: identification first, then
+  brake, hold or start; a plan made ahead is discarded when the expert holds or brakes,
+  and one that failed leaves the decision to a plan from the measured state.
+- **The first cycle** has no previous one: the arm starts at rest and holds (zero torque)
+  for the few steps its plan takes, then runs the very cycle the synchronous expert runs
+  at t = 0, as many control steps later (about 0.06 s at the default budget).
+
+``realtime=False`` (the default) plans synchronously at the cycle start: one call then
+takes the whole plan (tens to hundreds of milliseconds). It is the default because its
+first cycle starts at t = 0, which the published convergence times measure; on a real
+loop with a fixed period, pass ``realtime=True`` (``benchmarks/results/latency.md``).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import time
+from collections.abc import Generator
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from underactuated2r._validate import finite, integer, positive
+from underactuated2r._validate import choice, finite, integer, positive
 from underactuated2r.control.base import OBSERVATION_DIM, Controller
 from underactuated2r.control.identification import HEstimator, InertiaEstimator
 from underactuated2r.control.planner import (
+    ITERATION_OVERHEAD_WORK,
     CyclePlan,
     CyclePlanner,
     PlannerConfig,
+    PlanningWork,
+    ShootingProblem,
     SolutionLibrary,
     default_library,
+    run_to_end,
     with_H,
     with_inertias,
 )
+from underactuated2r.control.state_estimation import SensorFrontEnd
 from underactuated2r.control.tracking import TrackingWeights, state_deviation, tvlqr_gains
 from underactuated2r.metrics import POS_TOL, VEL_TOL, joint_errors
-from underactuated2r.model import ArmParameters, torque_for_acceleration
+from underactuated2r.model import (
+    BLOCK_EVALUATION_NS,
+    ArmParameters,
+    step,
+    torque_for_acceleration,
+    validate_friction_stiffness,
+)
+
+#: Width of the dead band in sensor resolutions (see ``_should_hold``).
+DEAD_BAND_COUNTS = 2.0
 
 __all__ = [
     "SteeringExpert",
 ]
 
 FloatArray = NDArray[np.float64]
+
+#: Work (estimated ns, as ``PlanningWork`` counts it) of one step of the TVLQR Riccati recursion in Python.
+RICCATI_STEP_WORK = 4_000.0
+#: Work of one predicted control step of the held arm (a computed torque and one model step, in Python).
+PREDICTION_STEP_WORK = 15_000.0
+
+
+_WARMED: set[tuple[int, int]] = set()
+
+
+def _warm_up(params: ArmParameters, dt: float, config: PlannerConfig) -> None:
+    """Compile or load, once per process, everything a real-time call runs, so that no ``predict`` pays for it.
+
+    The first use of each compiled kernel and of the basis costs up to tens of milliseconds.
+    """
+    key = (config.n_basis, config.substeps)
+    if key in _WARMED:
+        return
+    x = np.zeros(4)
+    joint_errors(x, np.zeros(2))
+    torque_for_acceleration(params, x, 0.0)
+    step(params, x, 0.0, dt, config.substeps)
+    for coarse_steps in (2, 0):
+        problem = ShootingProblem(params, dt, config.substeps, config.n_basis, 2 * dt, coarse_steps)
+        run_to_end(problem.residual_steps(np.zeros((2, 4)), x, np.zeros((2, config.n_basis)), PlanningWork(1e12)))
+    tvlqr_gains(params, np.zeros((3, 4)), np.zeros(2), dt, config.substeps)
+    _WARMED.add(key)
+
+
+class _PlanJob:
+    """One plan with its TVLQR gains and its sensitivity, computed a budget at a time, and where it came from."""
+
+    def __init__(
+        self,
+        steps: Generator[None, None, tuple[CyclePlan, FloatArray, FloatArray]],
+        work: PlanningWork,
+        model: ArmParameters,
+        requested_step: int,
+        ahead: bool,
+        lead: int = 0,
+    ) -> None:
+        self.steps, self.work, self.model = steps, work, model
+        self.requested_step, self.ahead, self.lead = requested_step, ahead, lead
+        self.requested_H = model.H
+        self.plan: CyclePlan | None = None
+        self.gains = np.zeros((0, 4))
+        self.jacobian = np.zeros((4, 0))
+        self.wall = 0.0
+        self.catch_ups = 0  # refinements that fell short, each followed by a re-anchored retry
+
+    def advance(self) -> None:
+        """Resume the job for one call's budget (nothing once it is done)."""
+        if self.plan is not None:
+            return
+        self.work.start_call()
+        started = time.perf_counter()
+        try:
+            next(self.steps)
+        except StopIteration as stop:
+            self.plan, self.gains, self.jacobian = stop.value
+        self.wall += time.perf_counter() - started
 
 
 class SteeringExpert(Controller):
@@ -76,6 +214,30 @@ class SteeringExpert(Controller):
             env's time limit). Inside the success tolerance, no cycle is started that
             could not end before the episode does.
         seed: seed of the planner's multi-starts (reset with every episode).
+        realtime: plan incrementally, ``planning_budget`` of work per call (see the module
+            docstring); False (default) plans each cycle synchronously at its start.
+        delay_steps: total loop delay (control steps) between a measurement and the torque
+            it causes, in [0, 1000]; the expert predicts through it.
+        sensors: ``"auto"`` (recognise an encoder), ``"exact"`` (trust every measurement) or
+            ``"encoder"`` (always filter); see ``SensorFrontEnd``.
+        encoder_counts: the encoder's counts per turn, if known (default: from its readings).
+        identify_friction: fit the passive joint's friction with ``H`` (needs ``identify``).
+        planning_budget: planning work per control step, in milliseconds of the model's
+            estimated kernel time (counted, not timed; one estimated millisecond took about
+            2 ms of CPU time on the project's shared 2-core Xeon).
+        refine_iterations: at most this many Gauss-Newton iterations (one rollout each) at a
+            cycle start, from the measured state on the current model; 0 tracks the plan as
+            made with TVLQR.
+        refine_tolerance: a refined plan is used when its shooting residual is within this
+            (rad). Otherwise the best iterate is re-anchored at the measured state and refined
+            again at the next step, up to ``max_catch_ups`` times; then a plan made ahead is
+            discarded and the cycle planned afresh, and a plan made from a measured state
+            counts as a failed plan (brake, retry).
+        max_catch_ups: see ``refine_tolerance``.
+        planning_lead: a plan from a measured state of a moving arm is made for the state the
+            model predicts this long (s) later while the expert holds, and the cycle starts
+            then at the earliest. A plan that takes longer than its lead and then cannot
+            be refined is made again, with a lead twice as long as it took.
     """
 
     def __init__(
@@ -97,6 +259,16 @@ class SteeringExpert(Controller):
         brake_time: float = 0.3,
         horizon_steps: int | None = None,
         seed: int = 0,
+        realtime: bool = False,
+        planning_budget: float = 1.5,
+        refine_iterations: int = 8,
+        refine_tolerance: float = 1e-6,
+        max_catch_ups: int = 5,
+        planning_lead: float = 0.25,
+        delay_steps: int = 0,
+        sensors: str = "auto",
+        encoder_counts: int | None = None,
+        identify_friction: bool = True,
     ) -> None:
         super().__init__(dt, torque_limit, speed_scale)
         if params is not None and not isinstance(params, ArmParameters):
@@ -109,6 +281,14 @@ class SteeringExpert(Controller):
         hold_position_tolerance = positive("hold_position_tolerance", hold_position_tolerance)
         hold_speed_tolerance = positive("hold_speed_tolerance", hold_speed_tolerance)
         brake_time = positive("brake_time", brake_time)
+        self.realtime = bool(choice("realtime", realtime, (True, False)))
+        self.planning_budget = finite("planning_budget", planning_budget, low=0.0, high=1000.0, low_open=True)
+        self.refine_iterations = integer("refine_iterations", refine_iterations, low=0, high=100)
+        self.refine_tolerance = positive("refine_tolerance", refine_tolerance)
+        self.max_catch_ups = integer("max_catch_ups", max_catch_ups, low=0, high=1000)
+        planning_lead = positive("planning_lead", planning_lead)
+        self.lead_steps = max(1, round(planning_lead / self.dt))
+        self.max_lead_steps = max(self.lead_steps, round(4.0 * period / self.dt))
         self.params = params or ArmParameters()
         self.period, self.eta = period, eta
         self.identify = bool(identify)
@@ -124,9 +304,23 @@ class SteeringExpert(Controller):
         elif library is False:
             library = None
         self.planner = CyclePlanner(self.params, dt, torque_limit, period, eta, cfg, library, seed)
-        self.estimator = HEstimator(self.params.H)
         coefficients = self.params.coefficients()
+        self.identify_friction = bool(choice("identify_friction", identify_friction, (True, False)))
+        self.estimator = HEstimator(
+            self.params.H,
+            friction=self.identify_friction,
+            nominal_friction=(self.params.b2 / coefficients[2], self.params.coulomb2 / coefficients[2]),
+            coulomb_velocity=self.params.coulomb_velocity,
+        )
+        self.front_end = SensorFrontEnd(
+            self.params, dt, substeps, mode=sensors, delay_steps=delay_steps, counts=encoder_counts
+        )
+        self.delay_steps = self.front_end.delay_steps
         self.inertia_estimator = InertiaEstimator(coefficients[0], coefficients[2])
+        if self.realtime:
+            _warm_up(self.params, self.dt, cfg)
+            if library is not None:
+                library.candidates(0.0, 0.0, 0.0, 1)  # its first look-up touches every array once
         self.reset()
 
     @classmethod
@@ -172,6 +366,8 @@ class SteeringExpert(Controller):
             # The base class held still; this cycle's record now has a gap, so it must not feed the identification.
             self.diagnostics["nonfinite_observations"] += 1
             self._cycle_corrupted = True
+            self.front_end.observe(None)  # the plant still receives this step's (zero) torque
+            self.front_end.commanded(0.0)
         fault = self.diagnostics["last_fault"]
         faults = self.diagnostics["faults"]
         if fault and (not faults or faults[-1][1] != fault) and len(faults) < 100:
@@ -184,6 +380,7 @@ class SteeringExpert(Controller):
         if hasattr(self, "estimator"):
             self.estimator.reset()
             self.inertia_estimator.reset()
+            self.front_end.reset()
         self._cycle_torques: list[float] = []
         self._recording = False
         self._plan: CyclePlan | None = None
@@ -194,6 +391,7 @@ class SteeringExpert(Controller):
         self._last_start_error = math.inf
         self._stop_correcting = False
         self._cycle_corrupted = False
+        self._job: _PlanJob | None = None
         self.diagnostics = {
             "mode": "idle",
             "cycles": [],
@@ -204,52 +402,99 @@ class SteeringExpert(Controller):
             "last_fault": "",
             "faults": [],
             "H_estimate": self.params.H,
+            "realtime": self.realtime,
+            # Planning work charged in the last call and the most in any call (estimated ns; realtime only).
+            "step_work": 0.0,
+            "max_step_work": 0.0,
+            "plans_discarded": 0,
+            "refine_failures": 0,
         }
 
     # ----------------------------------------------------------------------------------
 
     def model(self) -> ArmParameters:
-        """The model the next plan uses: nominal, or with the identified ``H`` (and inertias)."""
+        """The model the next plan uses: nominal, or with the identified ``H`` (inertias, friction)."""
         if not self.identify:
             return self.params
         H = self.H_estimate
         inertias = self.inertia_estimator.estimate
         if inertias is not None:
-            return with_inertias(self.params, H, float(inertias[0]), float(inertias[1]))
-        return self.params if H == self.params.H else with_H(self.params, H)
+            model = with_inertias(self.params, H, float(inertias[0]), float(inertias[1]))
+        else:
+            model = self.params if H == self.params.H else with_H(self.params, H)
+        if not self.identify_friction or self.estimator.friction_estimate == self.estimator.nominal_friction:
+            return model
+        beta, gamma = self.estimator.friction_estimate
+        d = model.coefficients()[2]
+        with_friction = model.replace(b2=beta * d, coulomb2=gamma * d)
+        try:
+            validate_friction_stiffness(with_friction, self.dt, self.planner.config.substeps)
+        except ValueError:
+            self.diagnostics["last_fault"] = "identified friction too stiff for the planning model: not used"
+            return model
+        return with_friction
 
     def compute_torque(self, state: FloatArray, target: FloatArray) -> float:
+        state = self.front_end.observe(state)
         self._recording = False
+        self._step_work = 0.0
         try:
             torque = self._torque(state, target)
         except Exception as exc:  # never raise mid-episode: brake and report instead
             self.diagnostics["last_fault"] = f"{type(exc).__name__}: {exc}"
             self._plan, self._brake_left, self._recording = None, self.brake_steps, False
+            self._job = None
             torque = self._brake(state)
         torque = self._limit(torque)
+        # What the plant receives: the env's action is float32 and clipped to the limit.
+        action = float(np.float32(min(max(torque / self.torque_limit, -1.0), 1.0)))
+        self.front_end.commanded(action * self.torque_limit)
         if self._recording:
             self._cycle_torques.append(torque)
+        if self.realtime:
+            self.diagnostics["step_work"] = self._step_work
+            self.diagnostics["max_step_work"] = max(self.diagnostics["max_step_work"], self._step_work)
         return torque
 
     def _torque(self, state: FloatArray, target: FloatArray) -> float:
         if self._plan is not None and self._k < self._plan.torques.size:
-            return self._track(state)
-        if self._plan is not None:
+            torque = self._track(state)
+            if self._job is not None:
+                self._advance(self._job)
+            return torque
+        ended = self._plan is not None
+        if ended:
             self._finish_cycle(state, target)
         if self._brake_left > 0:
+            self._discard_job()
             self._brake_left -= 1
             self.diagnostics["mode"] = "brake"
             return self._brake(state)
         if self._should_hold(state, target):
+            self._discard_job()
             self.diagnostics["mode"] = "hold"
-            # Damp joint 1 only: the passive joint's residual speed can only be removed by a maneuver.
-            return float(torque_for_acceleration(self.model(), state, -5.0 * state[2]))
+            return self._hold_torque(state)
+        if self.realtime:
+            return self._start_cycle_realtime(state, target, ended)
         return self._start_cycle(state, target)
+
+    def _hold_torque(self, state: FloatArray) -> float:
+        # Damp joint 1 only: the passive joint's residual speed can only be removed by a maneuver.
+        return float(torque_for_acceleration(self.model(), state, -5.0 * state[2]))
 
     def _should_hold(self, state: FloatArray, target: FloatArray) -> bool:
         e = np.abs(joint_errors(state, target))
         speed = np.abs(state[2:])
-        if np.all(e <= self.hold_position_tolerance) and np.all(speed <= self.hold_speed_tolerance):
+        resolution = self.front_end.resolution
+        # The dead band: an error the sensors cannot resolve is no reason for a maneuver. A reading is
+        # a count either side of the angle, and a speed below two counts per period moves the arm by
+        # less than the sensors can see within a cycle.
+        position_band = np.maximum(self.hold_position_tolerance, DEAD_BAND_COUNTS * resolution.position)
+        speed_band = np.maximum(
+            self.hold_speed_tolerance,
+            np.maximum(resolution.speed, DEAD_BAND_COUNTS * resolution.position / self.planner.period),
+        )
+        if np.all(e <= position_band) and np.all(speed <= speed_band):
             return True
         # Inside the success tolerance, a correction cycle that failed to improve is not repeated:
         # each cycle is a large maneuver, and a model error makes it land no closer.
@@ -279,6 +524,13 @@ class SteeringExpert(Controller):
         H = self.H_estimate
         model = self.model()
         plan = self.planner.plan(state, target, model=model)
+        record = self._cycle_record(state, target, plan, H)
+        if not plan.success:
+            return self._plan_failed(state, plan)
+        self._begin_cycle(state, plan, model, record)
+        return self._track(state)
+
+    def _cycle_record(self, state: FloatArray, target: FloatArray, plan: CyclePlan, H: float) -> dict[str, Any]:
         record = {
             "start_time": self.step_count * self.dt,
             "start_error": float(np.max(np.abs(joint_errors(state, target)))),
@@ -291,25 +543,207 @@ class SteeringExpert(Controller):
             "iterations": plan.iterations,
             "peak_planned_torque": plan.peak_torque,
             "H_used": H,
+            "friction_used": self.estimator.friction_estimate,
             "via": plan.via,
         }
         self.diagnostics["cycles"].append(record)
-        if not plan.success:
-            self.diagnostics["planner_failures"] += 1
-            self.diagnostics["last_fault"] = (
-                f"planner failed ({plan.reason}): braking, retry in {self.brake_steps} steps"
-            )
-            self._brake_left = self.brake_steps - 1
-            self.diagnostics["mode"] = "brake"
-            return self._brake(state)
-        self._gains = tvlqr_gains(
-            model, plan.states, plan.torques, self.dt, self.planner.config.substeps, self.tracking
-        )
+        return record
+
+    def _plan_failed(self, state: FloatArray, plan: CyclePlan) -> float:
+        self.diagnostics["planner_failures"] += 1
+        self.diagnostics["last_fault"] = f"planner failed ({plan.reason}): braking, retry in {self.brake_steps} steps"
+        self._brake_left = self.brake_steps - 1
+        self.diagnostics["mode"] = "brake"
+        return self._brake(state)
+
+    def _begin_cycle(
+        self,
+        state: FloatArray,
+        plan: CyclePlan,
+        model: ArmParameters,
+        record: dict[str, Any],
+        gains: FloatArray | None = None,
+    ) -> None:
+        if gains is None:
+            gains = tvlqr_gains(model, plan.states, plan.torques, self.dt, self.planner.config.substeps, self.tracking)
+        self._gains = gains
         self._plan, self._k, self._cycle_states, self._cycle_torques = plan, 0, [], []
         self._cycle_corrupted = False
         self._cycle_start_error = record["start_error"]
         self.diagnostics["mode"] = "steer"
+
+    # ---------------------------------------------------------------- real-time planning
+
+    def _new_job(
+        self, state: FloatArray, target: FloatArray, model: ArmParameters, ahead: bool, lead: int = 0
+    ) -> _PlanJob:
+        work = PlanningWork(self.planning_budget * 1e6)
+        steps = self._job_steps(state, target, model, work, lead)
+        return _PlanJob(steps, work, model, self.step_count, ahead, lead)
+
+    def _measured_job(self, state: FloatArray, target: FloatArray, lead: int | None = None) -> _PlanJob:
+        """A plan from a measured state: for the state ``lead`` steps later when the arm moves, else for this one."""
+        moving = bool(np.any(np.abs(state[2:]) > self.hold_speed_tolerance))
+        lead = (self.lead_steps if lead is None else lead) if moving else 0
+        return self._new_job(state, target, self.model(), ahead=False, lead=lead)
+
+    def _job_steps(
+        self, state: FloatArray, target: FloatArray, model: ArmParameters, work: PlanningWork, lead: int
+    ) -> Generator[None, None, tuple[CyclePlan, FloatArray, FloatArray]]:
+        """The start state, the plan, its TVLQR gains (in a call with room for them), its sensitivity."""
+        if lead:
+            state = yield from self._predict_hold(state, lead, model, work)
+        plan = yield from self.planner.plan_steps(state, target, model=model, work=work)
+        if not plan.success:
+            return plan, np.zeros((0, 4)), np.zeros((4, 0))
+        cost = plan.torques.size * (40.0 * self.planner.config.substeps * BLOCK_EVALUATION_NS + RICCATI_STEP_WORK)
+        if work.spent + cost > work.budget:
+            yield
+        gains = tvlqr_gains(model, plan.states, plan.torques, self.dt, self.planner.config.substeps, self.tracking)
+        work.charge(cost)
+        jacobian = np.zeros((4, 0))
+        if self.refine_iterations:
+            jacobian = yield from self.planner.sensitivity_steps(plan, model, work)
+        return plan, gains, jacobian
+
+    def _predict_hold(
+        self, state: FloatArray, steps: int, model: ArmParameters, work: PlanningWork
+    ) -> Generator[None, None, FloatArray]:
+        """The state ``steps`` control steps ahead on ``model`` while the expert holds (``_hold_torque``)."""
+        x = np.array(state, dtype=np.float64)
+        for _ in range(steps):
+            if work.exhausted:
+                yield
+            tau = float(torque_for_acceleration(model, x, -5.0 * x[2]))
+            tau = min(max(tau, -self.torque_limit), self.torque_limit) if math.isfinite(tau) else 0.0
+            x = step(model, x, tau, self.dt, self.planner.config.substeps)
+            work.charge(PREDICTION_STEP_WORK)
+        return x
+
+    def _advance(self, job: _PlanJob) -> None:
+        before = job.work.total
+        job.advance()
+        self._step_work += job.work.total - before
+
+    def _discard_job(self) -> None:
+        if self._job is not None:
+            self.diagnostics["plans_discarded"] += 1
+            self._job = None
+
+    def _refine_work(self, plan: CyclePlan) -> float:
+        """The most work of a cycle start's refinement: one exact rollout and one solve per iteration."""
+        cfg = self.planner.config
+        problem = ShootingProblem(self.params, self.dt, cfg.substeps, cfg.n_basis, plan.period)
+        return self.refine_iterations * (problem.row_cost + problem.call_cost + ITERATION_OVERHEAD_WORK)
+
+    def _start_cycle_realtime(self, state: FloatArray, target: FloatArray, ended: bool) -> float:
+        """Advance the cycle's plan by one call's budget; start the cycle in the first call that finds it ready.
+
+        ``ended``: this call has closed a cycle (identification included), so a plan still
+        to be computed starts at the next call.
+        """
+        job = self._job
+        if job is None:
+            self._guard_estimate()
+            job = self._job = self._measured_job(state, target)
+        fresh = job.plan is None
+        if fresh and not ended:
+            self._advance(job)
+        plan = job.plan
+        early = self.step_count < job.requested_step + job.lead
+        if plan is None or early or (fresh and job.work.spent + self._refine_work(plan) > job.work.budget):
+            # Not ready, not yet at the state it was made for, or no room left in this call for the refinement.
+            self.diagnostics["mode"] = "plan"
+            return self._hold_torque(state)
+        self._job = None
+        plan.solve_time = job.wall
+        if not plan.success and job.ahead:
+            # No plan from the predicted end state: the measured one decides, as in the synchronous expert.
+            self.diagnostics["plans_discarded"] += 1
+            self._guard_estimate()
+            self._job = self._measured_job(state, target)
+            self.diagnostics["mode"] = "plan"
+            return self._hold_torque(state)
+        if not plan.success:
+            self._cycle_record(state, target, plan, job.model.H).update(self._job_record(job, None))
+            return self._plan_failed(state, plan)
+        self._guard_estimate()
+        model, refined = job.model, None
+        if self.refine_iterations and not self._starts_here(job, plan, state):
+            model = self.model()
+            work = PlanningWork()
+            # The measured angles are wrapped; the plan's are continuous from where it was made.
+            start = np.array(state, dtype=np.float64)
+            start[:2] = plan.states[0, :2] + state_deviation(state, plan.states[0])[:2]
+            refine = self.planner.refine_steps(
+                plan, job.jacobian, start, model, self.refine_iterations, self.refine_tolerance, work
+            )
+            refined = run_to_end(refine)
+            self._step_work += work.total
+            if refined is None or not refined.success:
+                return self._catch_up(job, refined, state, target, model)
+            refined.solve_time = plan.solve_time
+            plan = refined
+        record = self._cycle_record(state, target, plan, model.H)
+        record.update(self._job_record(job, refined is not None if self.refine_iterations else None))
+        # The gains of the plan as made: the refinement moves the trajectory too little to change them.
+        self._begin_cycle(state, plan, model, record, job.gains)
+        if self._needs_next_cycle(plan, target):
+            self._job = self._new_job(plan.states[-1], target, model, ahead=True)
         return self._track(state)
+
+    def _catch_up(
+        self, job: _PlanJob, best: CyclePlan | None, state: FloatArray, target: FloatArray, model: ArmParameters
+    ) -> float:
+        """A refinement fell short: retry next step from the best iterate, re-anchored here; give up after a few."""
+        self.diagnostics["refine_failures"] += 1
+        job.catch_ups += 1
+        if best is None or job.catch_ups > self.max_catch_ups:
+            self.diagnostics["plans_discarded"] += 1
+            took = job.work.calls
+            if job.ahead or took > job.lead:
+                # Made for a state the arm is no longer near (a missed end state, or a plan that took longer
+                # than its lead while the arm moved): plan afresh, for the state twice that long ahead.
+                lead = min(max(2 * took, self.lead_steps), self.max_lead_steps)
+                self._job = self._measured_job(state, target, lead)
+            else:
+                # Made for the state the arm is in and still out of reach: a failed plan, as the synchronous expert has them.
+                self._job = None
+                last = job.plan
+                assert last is not None
+                failed = CyclePlan(
+                    False, "plan out of reach of the measured state", last.coefficients, last.period, last.goal
+                )
+                self._cycle_record(state, target, failed, model.H).update(self._job_record(job, False))
+                return self._plan_failed(state, failed)
+        else:
+            work = PlanningWork()
+            job.jacobian = run_to_end(self.planner.sensitivity_steps(best, model, work))
+            self._step_work += work.total
+            job.plan, job.model = dataclasses.replace(best, success=True), model
+            self._job = job
+        self.diagnostics["mode"] = "plan"
+        return self._hold_torque(state)
+
+    def _starts_here(self, job: _PlanJob, plan: CyclePlan, state: FloatArray) -> bool:
+        """Whether ``plan`` starts exactly at ``state`` and the next plan would use the same model."""
+        return bool(np.array_equal(plan.states[0], state)) and self.model() == job.model
+
+    def _job_record(self, job: _PlanJob, refined: bool | None) -> dict[str, Any]:
+        return {
+            "planned_ahead": job.ahead,
+            "requested_time": job.requested_step * self.dt,
+            "H_requested": job.requested_H,
+            "plan_steps": job.work.calls,
+            "plan_work": job.work.total,
+            "refined": refined,
+        }
+
+    def _needs_next_cycle(self, plan: CyclePlan, target: FloatArray) -> bool:
+        """Whether the plan's own end state is outside the hold tolerance, so another cycle will follow."""
+        end = plan.states[-1]
+        e = np.abs(joint_errors(end, target))
+        return not (np.all(e <= self.hold_position_tolerance) and np.all(np.abs(end[2:]) <= self.hold_speed_tolerance))
 
     def _track(self, state: FloatArray) -> float:
         plan, k = self._plan, self._k
@@ -333,7 +767,7 @@ class SteeringExpert(Controller):
             self.diagnostics["last_fault"] = "cycle had non-finite observations: not used for identification"
         elif self.identify:
             if measured.shape == plan.states.shape:
-                self.estimator.update(measured, self.dt, plan.states, record["H_used"])
+                self.estimator.update(measured, self.dt, plan.states, record["H_used"], record["friction_used"])
             else:
                 self.estimator.update(measured, self.dt)
             if len(self._cycle_torques) == measured.shape[0] - 1:

@@ -31,6 +31,14 @@ Warm starts come from the previous plan and from a library of rest-to-rest solut
 mirror ``theta -> -theta``), then from random multi-starts, then from intermediate
 targets.
 
+Every solve is also available as a generator (``CyclePlanner.plan_steps``) that pauses
+whenever the kernel work charged to a ``PlanningWork`` account reaches the budget of the
+current call, so a real-time caller can spread one plan over many control steps. The work
+is counted from the model's own per-evaluation cost estimates, never timed, so where a
+plan pauses, and hence what a real-time expert does, is the same on every machine. The
+synchronous entry points (``plan``, ``solve_batch``) run the same generators with an
+unlimited budget: one batch per kernel call, the same arithmetic, the same results.
+
 The warm-start library is built once per ``H`` and cached on disk
 (``default_library``, ``library_cache_root``). Its cache key covers everything
 that determines it: the package version, the source of this module and of the model,
@@ -44,9 +52,11 @@ import hashlib
 import math
 import os
 import time
+from collections.abc import Generator
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -56,7 +66,14 @@ from underactuated2r import model as _model
 from underactuated2r._progress import notice
 from underactuated2r._validate import finite, integer, positive
 from underactuated2r.metrics import wrap_angle
-from underactuated2r.model import ArmParameters, integrate_acceleration_polynomial, rollout_acceleration_polynomial_zoh
+from underactuated2r.model import (
+    BLOCK_EVALUATION_NS,
+    PARALLEL_MIN_NS,
+    SCALAR_EVALUATION_NS,
+    ArmParameters,
+    integrate_acceleration_polynomial,
+    rollout_acceleration_polynomial_zoh,
+)
 from underactuated2r.model.rollouts import basis_matrix
 
 __all__ = [
@@ -64,6 +81,7 @@ __all__ = [
     "CyclePlan",
     "CyclePlanner",
     "PlannerConfig",
+    "PlanningWork",
     "ShootingProblem",
     "SolutionLibrary",
     "basis_matrix",
@@ -74,12 +92,15 @@ __all__ = [
     "library_cache_root",
     "library_source_files",
     "paper_family_coefficients",
+    "run_to_end",
     "solve_batch",
+    "solve_batch_steps",
     "with_H",
     "with_inertias",
 ]
 
 FloatArray = NDArray[np.float64]
+T = TypeVar("T")
 
 #: Version of the library's ``.npz`` layout (the arrays ``SolutionLibrary.save`` writes).
 LIBRARY_SCHEMA = 1
@@ -172,6 +193,73 @@ class CyclePlan:
         return float(np.sum(self.torques**2) * dt)
 
 
+#: Work (estimated ns, like the kernel costs) of one solver iteration's dense algebra and bookkeeping.
+ITERATION_OVERHEAD_WORK = 40_000.0
+#: Work of one kernel call's Python wrapper (validation, broadcasting, dispatch).
+KERNEL_CALL_WORK = 10_000.0
+#: Work per control step of one exact-rollout kernel call that does not depend on its rows.
+ZOH_STEP_CALL_WORK = 300.0
+
+
+class PlanningWork:
+    """The work account of a resumable computation: kernel work charged per call and in total.
+
+    Work is in estimated nanoseconds of kernel time, from the same per-evaluation costs the
+    model's batch dispatcher uses (``underactuated2r.model.SCALAR_EVALUATION_NS``,
+    ``BLOCK_EVALUATION_NS``), plus fixed costs per kernel call and per solver iteration
+    (``KERNEL_CALL_WORK``, ``ZOH_STEP_CALL_WORK``, ``ITERATION_OVERHEAD_WORK``). It is
+    counted, never measured: a computation driven with the same budgets pauses at the same
+    points on every machine.
+
+    With a finite budget, no kernel call gets more than ``chunk`` work (default: less than
+    the batch dispatcher's threshold for splitting over threads), so each chunk runs on the
+    calling thread: a hand-off to a worker thread on a busy core can wait for milliseconds.
+
+    Args:
+        budget: work allowed per call (``math.inf``: run to the end in one call).
+        chunk: the most work per kernel call when the budget is finite.
+    """
+
+    def __init__(self, budget: float = math.inf, chunk: float = 2 * PARALLEL_MIN_NS - 1) -> None:
+        unlimited = isinstance(budget, (int, float)) and budget == math.inf
+        self.budget = math.inf if unlimited else positive("PlanningWork.budget", budget)
+        self.chunk = positive("PlanningWork.chunk", chunk)
+        self.spent = 0.0  # in the current call
+        self.total = 0.0
+        self.calls = 0
+        self.peak = 0.0  # the most work charged in one call
+
+    def start_call(self) -> None:
+        """Open a new call with a fresh budget."""
+        self.spent = 0.0
+        self.calls += 1
+
+    @property
+    def exhausted(self) -> bool:
+        return self.spent >= self.budget
+
+    def rows(self, row_cost: float, left: int, call_cost: float = 0.0) -> int:
+        """How many rows of ``row_cost`` each one kernel call (``call_cost``) runs now: what fits, at least one."""
+        if math.isinf(self.budget):
+            return left
+        room = min(self.budget - self.spent - call_cost, self.chunk)
+        return max(1, min(left, int(room // row_cost)))
+
+    def charge(self, cost: float) -> None:
+        self.spent += cost
+        self.total += cost
+        self.peak = max(self.peak, self.spent)
+
+
+def run_to_end(steps: Generator[None, None, T]) -> T:
+    """The result of a resumable computation run without pausing (its account has no budget limit)."""
+    while True:
+        try:
+            next(steps)
+        except StopIteration as stop:
+            return stop.value  # type: ignore[no-any-return]
+
+
 class ShootingProblem:
     """Residuals of the four cycle equations for a batch of coefficient sets, one model and one period.
 
@@ -187,18 +275,84 @@ class ShootingProblem:
         self.coarse_steps = coarse_steps
         self.basis = basis_matrix(n_basis) / period**2
 
+    @property
+    def n_control(self) -> int:
+        return round(self.period / self.dt)
+
+    @property
+    def row_cost(self) -> float:
+        """Estimated work of one coefficient set's residual, as the batch dispatcher estimates it."""
+        if self.coarse_steps:
+            return 4.0 * self.coarse_steps * SCALAR_EVALUATION_NS
+        return self.n_control * (4.0 * self.substeps * BLOCK_EVALUATION_NS + SCALAR_EVALUATION_NS)
+
+    @property
+    def call_cost(self) -> float:
+        """Estimated work of one kernel call over and above its rows."""
+        if self.coarse_steps:
+            return KERNEL_CALL_WORK
+        return KERNEL_CALL_WORK + self.n_control * ZOH_STEP_CALL_WORK
+
     def rollout(self, x0: FloatArray, a: FloatArray) -> tuple[FloatArray, FloatArray]:
         return rollout_acceleration_polynomial_zoh(
             self.params, x0, np.atleast_2d(a) @ self.basis, self.period, self.dt, self.substeps
         )
 
+    def rollout_steps(
+        self, x0: FloatArray, a: FloatArray, work: PlanningWork
+    ) -> Generator[None, None, tuple[FloatArray, FloatArray]]:
+        """``rollout`` in row chunks that fit ``work``'s budget; the same numbers (the kernels are row-wise)."""
+        # The polynomial coefficients of the whole batch at once: a matrix product's last bits depend on its size.
+        coeffs = np.atleast_2d(a) @ self.basis
+        n = coeffs.shape[0]
+        x0 = np.broadcast_to(x0, (n, 4))
+        if math.isinf(work.budget):
+            work.charge(self.call_cost + n * self.row_cost)
+            return rollout_acceleration_polynomial_zoh(self.params, x0, coeffs, self.period, self.dt, self.substeps)
+        states = np.empty((n, self.n_control + 1, 4))
+        torques = np.empty((n, self.n_control))
+        start = 0
+        while start < n:
+            if work.exhausted:
+                yield
+            stop = start + work.rows(self.row_cost, n - start, self.call_cost)
+            states[start:stop], torques[start:stop] = rollout_acceleration_polynomial_zoh(
+                self.params, x0[start:stop], coeffs[start:stop], self.period, self.dt, self.substeps
+            )
+            work.charge(self.call_cost + (stop - start) * self.row_cost)
+            start = stop
+        return states, torques
+
     def residuals(self, x0: FloatArray, goal: FloatArray, a: FloatArray) -> FloatArray:
         """``(N, 4)``: end-state error, speeds times ``T`` so every entry is in rad."""
+        return run_to_end(self.residual_steps(x0, goal, a, PlanningWork()))
+
+    def residual_steps(
+        self, x0: FloatArray, goal: FloatArray, a: FloatArray, work: PlanningWork
+    ) -> Generator[None, None, FloatArray]:
+        """``residuals`` in row chunks that fit ``work``'s budget; the same numbers."""
         if self.coarse_steps:
             coeffs = np.atleast_2d(a) @ self.basis
-            r = integrate_acceleration_polynomial(self.params, x0, coeffs, self.period, self.coarse_steps) - goal
+            n = coeffs.shape[0]
+            if math.isinf(work.budget):
+                work.charge(self.call_cost + n * self.row_cost)
+                end = integrate_acceleration_polynomial(self.params, x0, coeffs, self.period, self.coarse_steps)
+            else:
+                x0 = np.broadcast_to(x0, (n, 4))
+                end = np.empty((n, 4))
+                start = 0
+                while start < n:
+                    if work.exhausted:
+                        yield
+                    stop = start + work.rows(self.row_cost, n - start, self.call_cost)
+                    end[start:stop] = integrate_acceleration_polynomial(
+                        self.params, x0[start:stop], coeffs[start:stop], self.period, self.coarse_steps
+                    )
+                    work.charge(self.call_cost + (stop - start) * self.row_cost)
+                    start = stop
+            r = end - goal
         else:
-            states, _ = self.rollout(x0, a)
+            states, _ = yield from self.rollout_steps(x0, a, work)
             r = states[:, -1, :] - goal
         r[:, 2:] *= self.period
         return r
@@ -212,7 +366,7 @@ def solve_batch(
     tolerance: float,
     max_iterations: int,
 ) -> tuple[FloatArray, FloatArray, int]:
-    """Least-norm Levenberg-Marquardt on many starts at once.
+    """Least-norm Levenberg-Marquardt on many starts at once (``solve_batch_steps`` run to the end).
 
     ``x0`` and ``goal`` are ``(N, 4)`` (or broadcastable), ``a0`` is ``(N, K)``. The step is
     ``-J^T (J J^T + mu I)^-1 r``: with more unknowns than equations it is the smallest
@@ -222,11 +376,24 @@ def solve_batch(
     integration of all forward-difference perturbations plus one of the trial steps.
     Returns the coefficients, the residual norms and the iterations used.
     """
+    return run_to_end(solve_batch_steps(problem, x0, goal, a0, tolerance, max_iterations, PlanningWork()))
+
+
+def solve_batch_steps(
+    problem: ShootingProblem,
+    x0: FloatArray,
+    goal: FloatArray,
+    a0: FloatArray,
+    tolerance: float,
+    max_iterations: int,
+    work: PlanningWork,
+) -> Generator[None, None, tuple[FloatArray, FloatArray, int]]:
+    """``solve_batch`` as a resumable computation that pauses when ``work``'s call budget is spent."""
     a = np.array(a0, dtype=np.float64, copy=True)
     n, k = a.shape
     x0 = np.ascontiguousarray(np.broadcast_to(x0, (n, 4)))
     goal = np.ascontiguousarray(np.broadcast_to(goal, (n, 4)))
-    r = problem.residuals(x0, goal, a)
+    r = yield from problem.residual_steps(x0, goal, a, work)
     norm = np.linalg.norm(r, axis=1)
     norm[~np.isfinite(norm)] = np.inf
     mu = np.full(n, 1e-3)
@@ -240,7 +407,10 @@ def solve_batch(
         m = idx.size
         h = 1e-6 * (1.0 + np.max(np.abs(a[idx]), axis=1))
         perturbed = (a[idx, None, :] + h[:, None, None] * eye_k).reshape(m * k, k)
-        rp = problem.residuals(np.repeat(x0[idx], k, axis=0), np.repeat(goal[idx], k, axis=0), perturbed)
+        work.charge(ITERATION_OVERHEAD_WORK)
+        rp = yield from problem.residual_steps(
+            np.repeat(x0[idx], k, axis=0), np.repeat(goal[idx], k, axis=0), perturbed, work
+        )
         jac = ((rp.reshape(m, k, 4) - r[idx, None, :]) / h[:, None, None]).transpose(0, 2, 1)  # (m, 4, k)
         jjt = jac @ jac.transpose(0, 2, 1)
         scale = np.trace(jjt, axis1=1, axis2=2) / 4.0 + 1e-300
@@ -251,7 +421,7 @@ def solve_batch(
             alive[idx] = False
             break
         trial = a[idx] + step
-        rt = problem.residuals(x0[idx], goal[idx], trial)
+        rt = yield from problem.residual_steps(x0[idx], goal[idx], trial, work)
         nt = np.linalg.norm(rt, axis=1)
         nt[~np.isfinite(nt)] = np.inf
         better = nt < norm[idx]
@@ -428,25 +598,113 @@ class CyclePlanner:
         ``H`` overrides the model's passive-joint constant; ``model`` replaces the model.
         """
         started = time.perf_counter()
+        plan = run_to_end(self.plan_steps(state, target, H, previous, model))
+        plan.solve_time = time.perf_counter() - started
+        return plan
+
+    def plan_steps(
+        self,
+        state: FloatArray,
+        target: FloatArray,
+        H: float | None = None,
+        previous: FloatArray | None = None,
+        model: ArmParameters | None = None,
+        work: PlanningWork | None = None,
+    ) -> Generator[None, None, CyclePlan]:
+        """``plan`` as a resumable computation: it pauses whenever ``work``'s call budget is spent.
+
+        Drive it with ``next`` after ``work.start_call()`` until it returns the plan
+        (``StopIteration.value``). With the same budgets and the same random generator
+        state it returns exactly ``plan``'s result; ``solve_time`` is left to the caller.
+        """
+        work = work or PlanningWork()
         x0 = np.asarray(state, dtype=np.float64).reshape(4)
         if model is None:
             model = self.params if H is None or H == self.params.H else with_H(self.params, H)
         goal = self.goal(x0, np.asarray(target, dtype=np.float64))
-        plan = self._solve(model, x0, goal, previous)
+        plan = yield from self._solve(model, x0, goal, previous, work)
         if not plan.success:
             # Intermediate targets: part of the way first (continuation over the error), then the rest next cycle.
             for fraction in (0.5, 0.25):
                 via = x0.copy()
                 via[2:] = 0.0
                 via[:2] += fraction * (goal[:2] - x0[:2])
-                trial = self._solve(model, x0, via, None)
+                trial = yield from self._solve(model, x0, via, None, work)
                 trial.candidates += plan.candidates
                 if trial.success:
                     trial.via, trial.reason = True, f"intermediate target at {fraction:.2f} of the error"
                     plan = trial
                     break
-        plan.solve_time = time.perf_counter() - started
         return plan
+
+    def sensitivity_steps(
+        self, plan: CyclePlan, model: ArmParameters, work: PlanningWork
+    ) -> Generator[None, None, FloatArray]:
+        """The Jacobian ``(4, K)`` of ``plan``'s shooting residuals in its coefficients on ``model``.
+
+        By forward differences on the exact flow, with the solver's step; made once after a
+        plan, it lets ``refine_steps`` move the plan to a nearby start state or model with
+        one rollout per iteration.
+        """
+        cfg = self.config
+        exact = ShootingProblem(model, self.dt, cfg.substeps, cfg.n_basis, plan.period)
+        a = plan.coefficients
+        h = 1e-6 * (1.0 + float(np.max(np.abs(a))))
+        rows = np.vstack([a, a + h * np.eye(a.size)])
+        work.charge(ITERATION_OVERHEAD_WORK)
+        r = yield from exact.residual_steps(plan.states[0], plan.goal, rows, work)
+        return np.asarray(((r[1:] - r[0]) / h).T)
+
+    def refine_steps(
+        self,
+        plan: CyclePlan,
+        jacobian: FloatArray,
+        state: FloatArray,
+        model: ArmParameters,
+        iterations: int,
+        tolerance: float,
+        work: PlanningWork,
+    ) -> Generator[None, None, CyclePlan | None]:
+        """At most ``iterations`` rollouts of Gauss-Newton on ``plan`` from ``state`` on ``model``, ``jacobian`` held fixed.
+
+        The Jacobian is ``sensitivity_steps``' (of the plan as made): each iteration is one
+        exact rollout and the least-norm step ``-J^T (J J^T)^-1 r``, a chord method that
+        converges linearly at a rate set by how far ``state`` and ``model`` are from the
+        plan's. The period and the end state ``plan.goal`` are kept. Returns the best
+        iterate (the plan itself, rolled out from ``state``, if no step improves it), with
+        ``success`` when its residual is within ``tolerance`` and its torque within the
+        limit; None when no rollout was finite.
+        """
+        cfg = self.config
+        x0 = np.asarray(state, dtype=np.float64).reshape(4)
+        exact = ShootingProblem(model, self.dt, cfg.substeps, cfg.n_basis, plan.period)
+        system = jacobian @ jacobian.T
+        a = plan.coefficients.copy()
+        best: tuple[float, FloatArray, FloatArray, FloatArray] | None = None
+        for _ in range(iterations):
+            states, torques = yield from exact.rollout_steps(x0, a[None], work)
+            r = states[0, -1] - plan.goal
+            r[2:] *= plan.period
+            norm = float(np.linalg.norm(r))
+            if not math.isfinite(norm):
+                break
+            if best is None or norm < best[0]:
+                best = (norm, a.copy(), states[0], torques[0])
+            if norm <= cfg.tolerance:
+                break
+            work.charge(ITERATION_OVERHEAD_WORK)
+            try:
+                a = a - jacobian.T @ np.linalg.solve(system, r)
+            except np.linalg.LinAlgError:
+                break
+        if best is None:
+            return None
+        norm, a, states, torques = best
+        success = norm <= tolerance and float(np.max(np.abs(torques))) <= cfg.torque_margin * self.torque_limit
+        return CyclePlan(
+            success, plan.reason, a, plan.period, plan.goal, states, torques, norm,
+            plan.iterations, plan.candidates, plan.solve_time, plan.via,
+        )  # fmt: skip
 
     def _starts(self, x0: FloatArray, goal: FloatArray, previous: FloatArray | None, model_H: float) -> FloatArray:
         cfg, parts = self.config, []
@@ -462,12 +720,20 @@ class CyclePlanner:
         return self.rng.normal(size=(count, self.config.n_basis)) * np.exp(self.rng.uniform(lo, hi, (count, 1)))
 
     def _converge(
-        self, model: ArmParameters, x0: FloatArray, goal: FloatArray, starts: FloatArray, period: float
-    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, int]:
+        self,
+        model: ArmParameters,
+        x0: FloatArray,
+        goal: FloatArray,
+        starts: FloatArray,
+        period: float,
+        work: PlanningWork,
+    ) -> Generator[None, None, tuple[FloatArray, FloatArray, FloatArray, FloatArray, int]]:
         """Coarse search from every start, exact polish of the lowest-norm few; returns the exact solutions."""
         cfg = self.config
         coarse = ShootingProblem(model, self.dt, cfg.substeps, cfg.n_basis, period, cfg.coarse_steps)
-        a, norm, its = solve_batch(coarse, x0, goal, starts, cfg.coarse_tolerance, cfg.max_iterations)
+        a, norm, its = yield from solve_batch_steps(
+            coarse, x0, goal, starts, cfg.coarse_tolerance, cfg.max_iterations, work
+        )
         ok = np.flatnonzero(norm <= cfg.coarse_tolerance)
         empty = np.zeros((0, cfg.n_basis))
         if ok.size == 0:
@@ -475,14 +741,18 @@ class CyclePlanner:
         # ||a||^2 tracks the effort (the Legendre terms are nearly orthogonal): polish the cheapest.
         ok = ok[np.argsort(np.sum(a[ok] ** 2, axis=1))[: cfg.polish_count]]
         exact = ShootingProblem(model, self.dt, cfg.substeps, cfg.n_basis, period)
-        a2, n2, its2 = solve_batch(exact, x0, goal, a[ok], cfg.tolerance, cfg.max_iterations // 2)
+        a2, n2, its2 = yield from solve_batch_steps(
+            exact, x0, goal, a[ok], cfg.tolerance, cfg.max_iterations // 2, work
+        )
         good = n2 <= cfg.tolerance
         if not np.any(good):
             return empty, np.zeros(0), np.zeros((0, 0, 4)), np.zeros((0, 0)), its + its2
-        states, torques = exact.rollout(x0, a2[good])
+        states, torques = yield from exact.rollout_steps(x0, a2[good], work)
         return a2[good], n2[good], states, torques, its + its2
 
-    def _solve(self, model: ArmParameters, x0: FloatArray, goal: FloatArray, previous: FloatArray | None) -> CyclePlan:
+    def _solve(
+        self, model: ArmParameters, x0: FloatArray, goal: FloatArray, previous: FloatArray | None, work: PlanningWork
+    ) -> Generator[None, None, CyclePlan]:
         cfg = self.config
         limit = cfg.torque_margin * self.torque_limit
         period = self.period
@@ -491,7 +761,7 @@ class CyclePlanner:
             if starts.shape[0] == 0:
                 continue
             total_candidates += starts.shape[0]
-            a, norm, states, torques, its = self._converge(model, x0, goal, starts, period)
+            a, norm, states, torques, its = yield from self._converge(model, x0, goal, starts, period, work)
             total_iterations += its
             if a.shape[0] == 0:
                 continue
@@ -510,7 +780,7 @@ class CyclePlanner:
             for _ in range(3):
                 if stretched > cfg.max_period_factor * self.period + 1e-9:
                     break
-                a2, n2, st, tq, its = self._converge(model, x0, goal, best, stretched)
+                a2, n2, st, tq, its = yield from self._converge(model, x0, goal, best, stretched, work)
                 total_iterations += its
                 if a2.shape[0] == 0:
                     break
