@@ -496,14 +496,15 @@ class SteeringExpert(Controller):
         )
         if np.all(e <= position_band) and np.all(speed <= speed_band):
             return True
-        # Inside the success tolerance, a correction cycle that failed to improve is not repeated:
-        # each cycle is a large maneuver, and a model error makes it land no closer.
-        if not (np.all(e <= POS_TOL) and np.all(speed <= VEL_TOL)):
-            return False
+        # A cycle that cannot end before the episode does would leave the arm mid-maneuver.
         if self.horizon_steps is not None:
             cycle_steps = round(self.planner.period / self.dt)
             if self.step_count + cycle_steps > self.horizon_steps:
                 return True
+        # Inside the success tolerance, a correction cycle that failed to improve is not repeated:
+        # each cycle is a large maneuver, and a model error makes it land no closer.
+        if not (np.all(e <= POS_TOL) and np.all(speed <= VEL_TOL)):
+            return False
         return self._stop_correcting
 
     def _guard_estimate(self) -> None:

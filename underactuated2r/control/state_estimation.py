@@ -471,7 +471,9 @@ class SensorFrontEnd:
       forward on the model through the ``k`` torques commanded but not yet acting.
     - ``"encoder"``: a ``StateEstimator`` filters the readings, with the angle noise of
       ``counts`` counts per turn (default 4096) and its ``"auto"`` speed test, and predicts
-      through the delay.
+      through the delay. A reading is taken as the last count edge passed, as incremental
+      encoders (and ``EncoderQuantization``) give it, so the filter reads it as the middle
+      of its count.
     - ``"auto"`` (default): ``"exact"`` until the readings show an encoder, then
       ``"encoder"`` for the rest of the episode. The evidence is either speeds equal to
       the backward difference of the angles while the arm moves, or ``MIN_MOVING_STEPS``
@@ -574,6 +576,11 @@ class SensorFrontEnd:
         return state
 
     def _filtered(self, z: FloatArray | None) -> FloatArray:
+        if z is not None:
+            # An incremental encoder reads the last count edge passed: the angle lies in [r, r + q), so the
+            # reading's best estimate is the middle of its count, which makes its error zero-mean.
+            z = z.copy()
+            z[:2] = -_wrap(-(z[:2] + 0.5 * self.quantum))
         if self.estimator is None:
             options = {"angle_noise": self.quantum / math.sqrt(12.0), **self.estimator_options}
             self.estimator = StateEstimator(
