@@ -392,6 +392,8 @@ class SteeringExpert(Controller):
         self._stop_correcting = False
         self._cycle_corrupted = False
         self._job: _PlanJob | None = None
+        self._model_key: tuple[Any, ...] | None = None
+        self._model = self.params
         self.diagnostics = {
             "mode": "idle",
             "cycles": [],
@@ -418,6 +420,13 @@ class SteeringExpert(Controller):
             return self.params
         H = self.H_estimate
         inertias = self.inertia_estimator.estimate
+        # The estimates change at cycle ends only, while the hold law asks for the model every step.
+        key = (H, None if inertias is None else tuple(inertias), self.estimator.friction_estimate)
+        if key != self._model_key:
+            self._model_key, self._model = key, self._identified_model(H, inertias)
+        return self._model
+
+    def _identified_model(self, H: float, inertias: FloatArray | None) -> ArmParameters:
         if inertias is not None:
             model = with_inertias(self.params, H, float(inertias[0]), float(inertias[1]))
         else:

@@ -525,6 +525,8 @@ class SensorFrontEnd:
         self._steps: collections.deque[float] = collections.deque(maxlen=4 * MIN_MOVING_STEPS)
         self._moving_steps = 0
         self._differenced_steps = 0
+        # Cleared once the readings have shown both continuous angles and measured speeds: nothing left to test.
+        self._looking = True
         self._first = True
 
     @property
@@ -546,7 +548,7 @@ class SensorFrontEnd:
     def observe(self, measured_state: ArrayLike | None) -> FloatArray:
         """The state at which the next commanded torque will act, from this step's reading."""
         z = None if measured_state is None else finite_array("measured_state", measured_state, shape=(STATE_DIM,))
-        if z is not None and self.mode == "auto" and self.in_use == "exact":
+        if z is not None and self.mode == "auto" and self.in_use == "exact" and self._looking:
             self._look_for_an_encoder(z)
         if self.in_use == "encoder":
             return self._filtered(z)
@@ -606,10 +608,13 @@ class SensorFrontEnd:
         self._smallest_step = min(self._smallest_step, float(np.min(step[moving])))
         difference = _wrap(z[:2] - previous[:2]) / self.dt
         tolerance = SPEED_MATCH_ANGLE / self.dt + SPEED_MATCH_RELATIVE * np.abs(z[2:])
-        if np.all(np.abs(z[2:] - difference) <= tolerance):
+        speeds_measured = not np.all(np.abs(z[2:] - difference) <= tolerance)
+        if not speeds_measured:
             self._differenced_steps += 1
         if self._differenced_steps >= 3 or self._quantised():
             self.in_use = "encoder"
+        elif speeds_measured and self._smallest_step < MIN_QUANTUM:
+            self._looking = False
 
     def _quantised(self) -> bool:
         """Whether every angle step so far is a whole number of one count of at least ``MIN_QUANTUM``."""
