@@ -426,3 +426,18 @@ def test_front_end_rejects_bad_settings() -> None:
         SensorFrontEnd(delay_steps=1.5)
     with pytest.raises(ValueError, match="encoder_counts"):
         SensorFrontEnd(counts=2)
+
+
+def test_front_end_keeps_exact_state_through_a_slow_drift() -> None:
+    # A passive link coasting to rest under viscous friction: speeds and angle differences agree to
+    # about a dt / 2 (tiny here), which must not pass for differenced encoder speeds.
+    env = make(b2=2e-4)
+    obs, _ = env.reset(seed=0, options={"initial_state": [0.3, 0.9, 0.0, 0.2], "target": [0.3, 0.9]})
+    front = SensorFrontEnd()
+    front.reset()
+    for _ in range(600):
+        z = decode_observation(obs)[0]
+        np.testing.assert_array_equal(front.observe(z), z)
+        front.commanded(0.0)
+        obs, *_ = env.step(np.zeros(1, dtype=np.float32))
+    assert front.in_use == "exact"
