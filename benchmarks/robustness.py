@@ -8,13 +8,18 @@ Usage::
 
 For every category (model mismatch in m2, l1, lc2 and I2; measurement noise; torque
 noise; actuator lag; action and observation delay; an impulse on the passive joint after
-the controllers have settled; viscous and Coulomb friction on the passive joint),
+the controllers have settled; viscous and Coulomb friction on the passive joint; encoder
+resolution with differenced speeds; an action delay the experts are told of; both
+bearing frictions at once; the combined bench rig of ``realistic_rig``),
 each grid point runs every controller on the same seeded task suite (the paper's three
 cases and ``random_suite(n, seed=10_003)``: evaluation seeds) through the shared
 harness, and reports the success fraction and the median final error. Episode ``i`` is
 reset with seed ``10_000 + i``, which also seeds the noise of the perturbation
 wrappers, so every controller meets the same noise. The controllers always keep the
-nominal model: a perturbation is what they are not told about.
+nominal model: a perturbation is what they are not told about. The one exception is a
+known loop delay: in "action delay, told" and "bench rig" the experts get
+``delay_steps`` as a user of a real rig would give it (``Point.told``); the other rows
+cannot be told anything.
 
 The robustness score of a controller is the mean over categories of its mean success
 fraction over that category's grid.
@@ -65,15 +70,19 @@ REWARD_ARGUMENTS = {"reward_type", "position_weight", "velocity_weight", "torque
 NOMINAL = ArmParameters()
 SUITE_SEED = 10_003
 IMPULSE_TIME = 3.0
+# The combined rig of ``realistic_rig`` and ``benchmarks/rig.py``: encoder, friction and a known delay.
+RIG_COUNTS, RIG_DELAY, RIG_FRICTION = 4096, 3, {"b2": 1e-3, "coulomb2": 1e-3}
+RIG_TEXT = "a 4096-count encoder, b2 = coulomb2 = 1e-3 and a 3-step delay told"
 
 
 @dataclass(frozen=True)
 class Point:
-    """One grid point: plant scale factors, env kwargs (friction) and wrapper kwargs."""
+    """One grid point: plant scale factors, env kwargs (friction), wrapper kwargs, and what an expert is told."""
 
     scales: dict[str, float] = field(default_factory=dict)
     env_kwargs: dict[str, float] = field(default_factory=dict)
     wrappers: dict[str, Any] = field(default_factory=dict)
+    told: dict[str, Any] = field(default_factory=dict)  # SteeringExpert keyword arguments, e.g. delay_steps
 
     @property
     def nominal(self) -> bool:
@@ -81,6 +90,7 @@ class Point:
             all(v == 1.0 for v in self.scales.values())
             and not any(self.env_kwargs.values())
             and not any(v for v in self.wrappers.values() if v is not None)
+            and not self.told
         )
 
     def make_env(self, env_id: str = ENV_ID) -> gym.Env:
@@ -130,6 +140,17 @@ def categories(quick: bool = False) -> list[Category]:
                  lambda v: Point(env_kwargs={"b2": v})),
         Category("Coulomb friction", "passive-joint coulomb2 (N m)", pick((0.0, 1e-4, 1e-3, 1e-2)),
                  lambda v: Point(env_kwargs={"coulomb2": v})),
+        Category("encoder resolution", "encoder counts per turn (speeds differenced)",
+                 pick((16384, 8192, 4096, 2048, 1024)),
+                 lambda v: Point(wrappers={"encoder_counts": int(v)})),
+        Category("action delay, told", "delay (control steps of 10 ms), told to the experts", pick((0, 1, 2, 3, 4, 5)),
+                 lambda v: Point(wrappers={"action_delay": int(v)}, told={"delay_steps": int(v)} if v else {})),
+        Category("bearing friction", "passive-joint b2 (N m s/rad) = coulomb2 (N m)", pick((0.0, 1e-4, 3e-4, 1e-3)),
+                 lambda v: Point(env_kwargs={"b2": v, "coulomb2": v})),
+        Category("bench rig", f"m2 scale factor, with {RIG_TEXT}", pick((0.95, 1.0, 1.05)),
+                 lambda v: Point(scales={"m2": v}, env_kwargs=dict(RIG_FRICTION),
+                                 wrappers={"action_delay": RIG_DELAY, "encoder_counts": RIG_COUNTS},
+                                 told={"delay_steps": RIG_DELAY})),
     ]  # fmt: skip
     return out
 
@@ -146,8 +167,22 @@ def suite(n_random: int) -> list[Task]:
 # ------------------------------------------------------------------------------ controllers
 
 
-def expert(identify: bool) -> Callable[[gym.Env], Any]:
-    return lambda env: SteeringExpert.from_env(env, params=NOMINAL, identify=identify)
+@dataclass(frozen=True)
+class ExpertFactory:
+    """``SteeringExpert.from_env`` on the nominal model; ``told`` adds what a grid point tells the expert."""
+
+    identify: bool
+    told: dict[str, Any] = field(default_factory=dict)
+
+    def __call__(self, env: gym.Env) -> SteeringExpert:
+        return SteeringExpert.from_env(env, params=NOMINAL, identify=self.identify, **self.told)
+
+    def tell(self, told: dict[str, Any]) -> ExpertFactory:
+        return ExpertFactory(self.identify, {**self.told, **told})
+
+
+def expert(identify: bool) -> ExpertFactory:
+    return ExpertFactory(identify)
 
 
 def paper_scheme(env: gym.Env) -> Any:
@@ -237,6 +272,8 @@ def evaluate_point(
     policy: Any, point: Point, tasks: Sequence[Task], seed: int = EVALUATION_SEED, executor: Executor = None
 ) -> dict[str, float]:
     started = time.perf_counter()
+    if point.told and isinstance(policy, ExpertFactory):
+        policy = policy.tell(point.told)
     env_id = getattr(policy, "env_id", ENV_ID)  # a HER agent runs on the goal-conditioned twin of the env
     result = evaluate_policy(
         policy, tasks, env_factory=lambda i, task: point.make_env(env_id), seed=seed, executor=executor

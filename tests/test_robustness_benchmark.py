@@ -1,0 +1,76 @@
+"""The robustness benchmark's grid points: what the plant gets, and what the experts are told."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+
+from underactuated2r.envs.perturbations import ActionDelay, EncoderQuantization
+
+BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
+
+
+@pytest.fixture(scope="module")
+def robustness():
+    sys.path.insert(0, str(BENCHMARKS))  # the script imports its sibling ``common``
+    try:
+        import robustness as module
+    finally:
+        sys.path.remove(str(BENCHMARKS))
+    return module
+
+
+def category(robustness, name: str):
+    return next(c for c in robustness.categories() if c.name == name)
+
+
+def wrappers_of(env) -> list[type]:
+    found = []
+    while hasattr(env, "env"):
+        found.append(type(env))
+        env = env.env
+    return found
+
+
+def test_the_bench_rig_point_builds_the_whole_rig_and_tells_only_the_delay(robustness) -> None:
+    point = category(robustness, "bench rig").point(0.95)
+    assert not point.nominal
+    env = point.make_env()
+    try:
+        kinds = wrappers_of(env)
+        assert ActionDelay in kinds and EncoderQuantization in kinds
+        plant = env.unwrapped
+        env.reset(seed=0)
+        assert plant.params.m2 == pytest.approx(0.95 * robustness.NOMINAL.m2)
+        assert (plant.params.b2, plant.params.coulomb2) == (1e-3, 1e-3)
+    finally:
+        env.close()
+    built = robustness.expert(True).tell(point.told)(point.make_env())
+    assert built.delay_steps == robustness.RIG_DELAY
+    assert built.params == robustness.NOMINAL  # told the delay, never the plant
+
+
+def test_a_told_delay_is_what_lets_the_expert_converge(robustness) -> None:
+    point = category(robustness, "action delay, told").point(3)
+    untold = robustness.Point(wrappers=point.wrappers)
+    tasks = robustness.suite(0)[2:]  # paper case 3
+    policy = robustness.controllers(include_agents=False)["expert (H identification)"]
+    told = robustness.evaluate_point(policy, point, tasks)
+    blind = robustness.evaluate_point(policy, untold, tasks)
+    assert told["success"] == 1.0
+    assert blind["success"] == 0.0
+    assert blind["final_error_median"] > 10 * told["final_error_median"]
+
+
+def test_the_nominal_point_of_each_new_category_is_the_shared_one(robustness) -> None:
+    for name, value in (("action delay, told", 0), ("bearing friction", 0.0)):
+        assert category(robustness, name).point(value).nominal
+    assert not any(category(robustness, "encoder resolution").point(v).nominal for v in (1024, 16384))
+
+
+def test_quick_grids_are_subsets_of_the_full_grids(robustness) -> None:
+    full = {c.name: set(c.values) for c in robustness.categories()}
+    for cat in robustness.categories(quick=True):
+        assert set(cat.values) <= full[cat.name]
