@@ -62,7 +62,7 @@ from underactuated2r.evaluation.executors import (
 from underactuated2r.model import ArmParameters
 from underactuated2r.tasks import EVALUATION_SEED, Task, paper_cases, random_suite
 
-from common import RESULTS, write_results
+from common import RESULTS, git_revision, write_results
 
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = ROOT / "baselines" / "models"
@@ -344,8 +344,7 @@ def markdown(
     wall: float,
     cpu: float,
     quick: bool,
-    executor: dict[str, Any] | None = None,
-    serial_wall: float | None = None,
+    runs: Sequence[dict[str, Any]] = (),
 ) -> str:
     names = list(dict.fromkeys(r["controller"] for r in rows))
     score = scores(rows)
@@ -357,7 +356,7 @@ def markdown(
         + f"), 10 s episodes, episode i reset with seed {EVALUATION_SEED} + i (which also seeds the noise)."
         f" Success: |e| ≤ 0.01 rad and |θ̇| ≤ 0.05 rad/s held to the end. Controllers keep the nominal model."
         f" Wall time {wall / 60:.1f} min, CPU time {cpu / 60:.1f} min{' (--quick)' if quick else ''}"
-        f" ({executor_text(executor, serial_wall)}; the machine is shared, so wall time depends on its load).",
+        " over the runs below (the machine is shared, so wall time depends on its load).",
         "",
         "## Robustness score (mean over categories of the mean success over each grid)",
         "",
@@ -383,11 +382,36 @@ def markdown(
             lines.append(f"| {name} | " + " | ".join(cells) + " |")
         lines.append("")
     lines += ["Plot: `robustness.png` (success fraction against each grid, one line per controller)."]
+    if runs:
+        lines += [
+            "",
+            "## Runs",
+            "",
+            "The rows come from these runs; a parallel run of the same controllers, grids and suite as the serial"
+            " run before it is compared with it row for row (success, median final error and convergence time).",
+            "",
+            "| controllers | commit | executor | wall (min) | CPU (min) | against the serial run |",
+            "|---|---|---|---:|---:|---|",
+        ]
+        for record in runs:
+            commit = record["commit"]["commit"][:10] + (" (dirty)" if record["commit"]["dirty"] else "")
+            reference = record.get("serial_reference")
+            against = (
+                "—"
+                if not reference
+                else f"{reference['identical_rows']} of {reference['rows']} rows identical; serial wall"
+                f" {reference['wall_s'] / 60:.1f} min (commit {reference['commit'][:10]}), speed-up"
+                f" {reference['wall_s'] / record['wall_s']:.2f}x"
+            )
+            lines.append(
+                f"| {', '.join(record['controllers'])} | `{commit}` | {executor_text(record['executor'])} |"
+                f" {record['wall_s'] / 60:.1f} | {record['cpu_s'] / 60:.1f} | {against} |"
+            )
     return "\n".join(lines)
 
 
-def executor_text(executor: dict[str, Any] | None, serial_wall: float | None = None) -> str:
-    """Where the episodes ran, and the serial wall time of the same benchmark when it is known."""
+def executor_text(executor: dict[str, Any] | None) -> str:
+    """Where the episodes ran."""
     if executor is None or executor["executor"] == "serial":
         return "one process"
     where = (
@@ -395,23 +419,43 @@ def executor_text(executor: dict[str, Any] | None, serial_wall: float | None = N
         if executor["executor"] == "processes"
         else f"Ray, {executor['workers']} CPUs on {executor['nodes']} node(s); CPU time is the driver's only"
     )
-    if serial_wall:
-        where += f"; the serial run took {serial_wall / 60:.1f} min"
     return where
 
 
-def serial_wall_time(path: Path, tasks: Sequence[Task], rows: Sequence[dict[str, Any]]) -> float | None:
-    """The wall time of a serial run of the same grids and suite in ``path``, the reference of a parallel run."""
+#: What a parallel run must reproduce of a serial one, per row.
+COMPARED = ("controller", "category", "value", "n", "success", "final_error_median", "convergence_time_median")
+
+
+def same_row(a: dict[str, Any], b: dict[str, Any]) -> bool:
+    """Equal in every compared field, NaN equal to NaN."""
+    for key in COMPARED:
+        x, y = a.get(key), b.get(key)
+        both_nan = isinstance(x, float) and isinstance(y, float) and math.isnan(x) and math.isnan(y)
+        if x != y and not both_nan:
+            return False
+    return True
+
+
+def serial_reference(path: Path, tasks: Sequence[Task], rows: Sequence[dict[str, Any]]) -> dict[str, Any] | None:
+    """The serial run of the same grids, suite and controllers in ``path``, compared row for row; else None."""
     if not path.is_file():
         return None
     previous = json.loads(path.read_text())
-    serial = previous.get("executor", {"executor": "serial"})["executor"] == "serial"
-    grid = {(r["controller"], r["category"], r["value"]) for r in rows}
-    same = (
-        previous.get("tasks") == [t.name for t in tasks]
-        and {(r["controller"], r["category"], r["value"]) for r in previous.get("rows", [])} == grid
-    )
-    return float(previous["wall_s"]) if serial and same and "wall_s" in previous else None
+    # A results file from before run records carries one run: its executor and its machine record's commit.
+    runs = previous.get("runs") or [
+        {"executor": previous.get("executor", {"executor": "serial"}), "commit": previous["machine"]["git"]}
+    ]
+    serial = len(runs) == 1 and runs[0]["executor"]["executor"] == "serial"
+    key = lambda r: (r["controller"], r["category"], r["value"])  # noqa: E731
+    before = {key(r): r for r in previous.get("rows", [])}
+    if not serial or previous.get("tasks") != [t.name for t in tasks] or set(before) != {key(r) for r in rows}:
+        return None
+    return {
+        "wall_s": float(previous["wall_s"]),
+        "commit": runs[0].get("commit", {}).get("commit", "unknown"),
+        "rows": len(rows),
+        "identical_rows": sum(same_row(before[key(r)], r) for r in rows),
+    }
 
 
 def plot(rows: list[dict[str, Any]], cats: Sequence[Category], path: Path) -> None:
@@ -479,9 +523,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     wall, cpu = time.perf_counter() - started, time.process_time() - cpu_started
     (RESULTS / "robustness_partial.json").unlink(missing_ok=True)
     ran_on = describe_executor(executor)
-    serial_wall = (
-        None if executor is None or args.append else serial_wall_time(RESULTS / "robustness.json", tasks, rows)
-    )
+    record = {
+        "controllers": list(policies),
+        "commit": git_revision(),
+        "executor": ran_on,
+        "wall_s": wall,
+        "cpu_s": cpu,
+        "serial_reference": (
+            None if executor is None or args.append else serial_reference(RESULTS / "robustness.json", tasks, rows)
+        ),
+    }
+    runs = [record]
     if args.append and (RESULTS / "robustness.json").is_file():
         previous = json.loads((RESULTS / "robustness.json").read_text())
         if previous.get("tasks") != [t.name for t in tasks]:
@@ -489,6 +541,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         replaced = {_row_family(name) for name in policies}
         rows = [r for r in previous["rows"] if _row_family(r["controller"]) not in replaced] + rows
         wall, cpu = wall + previous.get("wall_s", 0.0), cpu + previous.get("cpu_s", 0.0)
+        kept = []
+        for old in previous.get("runs", []):
+            left = [name for name in old["controllers"] if _row_family(name) not in replaced]
+            if left:
+                kept.append({**old, "controllers": left})
+        runs = kept + runs
     with (RESULTS / "robustness.csv").open("w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
         writer.writeheader()
@@ -496,7 +554,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     plot(rows, cats, RESULTS / "robustness.png")
     write_results(
         "robustness",
-        markdown(rows, cats, tasks, wall, cpu, args.quick, ran_on, serial_wall),
+        markdown(rows, cats, tasks, wall, cpu, args.quick, runs),
         {
             "rows": rows,
             "scores": scores(rows),
@@ -504,7 +562,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             "wall_s": wall,
             "cpu_s": cpu,
             "executor": ran_on,
-            "serial_wall_s": serial_wall,
+            "runs": runs,
         },
     )
     print(f"wrote {RESULTS / 'robustness.md'} ({wall:.0f} s)")
