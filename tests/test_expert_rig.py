@@ -42,7 +42,7 @@ def test_a_delay_it_is_told_is_compensated() -> None:
     errors = {}
     for told in (0, 3):
         env = ActionDelay(gym.make("Underactuated2R-v0"), 3)
-        _, info = run(env, SteeringExpert.from_env(env, delay_steps=told), case, 300)
+        _, info = run(env, SteeringExpert.from_env(env, delay_steps=told, identify_delay=False), case, 300)
         errors[told] = float(np.max(np.abs(info["error"])))
     assert errors[3] < 1e-4
     assert errors[0] > 100 * errors[3]

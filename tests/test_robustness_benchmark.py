@@ -52,16 +52,18 @@ def test_the_bench_rig_point_builds_the_whole_rig_and_tells_only_the_delay(robus
     assert built.params == robustness.NOMINAL  # told the delay, never the plant
 
 
-def test_a_told_delay_is_what_lets_the_expert_converge(robustness) -> None:
+def test_a_told_delay_reaches_the_expert_and_an_untold_one_is_identified(robustness) -> None:
     point = category(robustness, "action delay, told").point(3)
     untold = robustness.Point(wrappers=point.wrappers)
     tasks = robustness.suite(0)[2:]  # paper case 3
-    policy = robustness.controllers(include_agents=False)["expert (H identification)"]
-    told = robustness.evaluate_point(policy, point, tasks)
-    blind = robustness.evaluate_point(policy, untold, tasks)
+    fixed = robustness.ExpertFactory(True, {"identify_delay": False})
+    told = robustness.evaluate_point(fixed, point, tasks)
+    blind = robustness.evaluate_point(fixed, untold, tasks)
     assert told["success"] == 1.0
     assert blind["success"] == 0.0
     assert blind["final_error_median"] > 10 * told["final_error_median"]
+    default = robustness.controllers(include_agents=False)["expert (H identification)"]
+    assert robustness.evaluate_point(default, untold, tasks)["success"] == 1.0
 
 
 def test_the_nominal_point_of_each_new_category_is_the_shared_one(robustness) -> None:
@@ -74,3 +76,33 @@ def test_quick_grids_are_subsets_of_the_full_grids(robustness) -> None:
     full = {c.name: set(c.values) for c in robustness.categories()}
     for cat in robustness.categories(quick=True):
         assert set(cat.values) <= full[cat.name]
+
+
+def test_a_parallel_run_is_compared_with_the_serial_run_row_for_row(robustness, tmp_path) -> None:
+    import json
+
+    rows = [
+        {"controller": "a", "category": "c", "value": 1.0, "n": 2, "success": 0.5,
+         "final_error_median": 1e-3, "convergence_time_median": float("nan"), "wall_s": 3.0},
+        {"controller": "a", "category": "c", "value": 2.0, "n": 2, "success": 1.0,
+         "final_error_median": 2e-3, "convergence_time_median": 1.0, "wall_s": 4.0},
+    ]  # fmt: skip
+    tasks = robustness.suite(0)
+    serial = {
+        "machine": {"git": {"commit": "abc", "dirty": False}},
+        "tasks": [t.name for t in tasks],
+        "rows": rows,
+        "wall_s": 60.0,
+        "runs": [{"executor": {"executor": "serial", "workers": 1}, "commit": {"commit": "abc", "dirty": False}}],
+    }
+    path = tmp_path / "robustness.json"
+    path.write_text(json.dumps(serial))
+    again = [dict(r, wall_s=0.1) for r in rows]  # wall time is no result
+    reference = robustness.serial_reference(path, tasks, again)
+    assert reference == {"wall_s": 60.0, "commit": "abc", "rows": 2, "identical_rows": 2}
+    changed = [dict(rows[0]), dict(rows[1], final_error_median=2.0000001e-3)]
+    assert robustness.serial_reference(path, tasks, changed)["identical_rows"] == 1
+    assert robustness.serial_reference(path, tasks, rows[:1]) is None  # another grid is no reference
+    serial["runs"][0]["executor"] = {"executor": "ray", "workers": 2}
+    path.write_text(json.dumps(serial))
+    assert robustness.serial_reference(path, tasks, rows) is None  # only a serial run is the reference

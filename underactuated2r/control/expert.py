@@ -23,7 +23,12 @@ readings (angles in whole counts, or speeds that are the difference of the angle
 from then on an extended Kalman filter on the expert's model gives the state. Told the
 loop delay (``delay_steps``, control steps between a measurement and the torque it
 causes), the expert plans and tracks from the state the model predicts for the moment its
-torque acts, through the torques it has already commanded (Smith-predictor style).
+torque acts, through the torques it has already commanded (Smith-predictor style). With
+``identify_delay`` (default) it also finds the delay itself from exact readings, starting
+from the one told (``underactuated2r.control.delay_identification``): a delayed drive and a
+late sensor are both found within the first cycle, typically after 40 steps of
+motion. A cycle during which the estimate changed feeds no identification and cannot stop
+the correction cycles.
 
 **Dead band.** No correction cycle starts for an error the sensors cannot resolve: the
 expert holds when every joint's error lies within the larger of the hold tolerance and
@@ -90,6 +95,7 @@ from numpy.typing import NDArray
 
 from underactuated2r._validate import choice, finite, integer, positive
 from underactuated2r.control.base import OBSERVATION_DIM, Controller
+from underactuated2r.control.delay_identification import DEFAULT_MAX_DELAY_STEPS
 from underactuated2r.control.identification import HEstimator, InertiaEstimator
 from underactuated2r.control.planner import (
     ITERATION_OVERHEAD_WORK,
@@ -218,6 +224,10 @@ class SteeringExpert(Controller):
             docstring); False (default) plans each cycle synchronously at its start.
         delay_steps: total loop delay (control steps) between a measurement and the torque
             it causes, in [0, 1000]; the expert predicts through it.
+        identify_delay: refine the delay online from exact readings
+            (``underactuated2r.control.delay_identification``), starting from
+            ``delay_steps``; True by default. An encoder's readings keep the delay given.
+        max_delay_steps: the largest delay identified, in [delay_steps, 1000] (default 10).
         sensors: ``"auto"`` (recognise an encoder), ``"exact"`` (trust every measurement) or
             ``"encoder"`` (always filter); see ``SensorFrontEnd``.
         encoder_counts: the encoder's counts per turn, if known (default: from its readings).
@@ -268,6 +278,8 @@ class SteeringExpert(Controller):
         delay_steps: int = 0,
         sensors: str = "auto",
         encoder_counts: int | None = None,
+        identify_delay: bool = True,
+        max_delay_steps: int = DEFAULT_MAX_DELAY_STEPS,
         identify_friction: bool = True,
     ) -> None:
         super().__init__(dt, torque_limit, speed_scale)
@@ -313,15 +325,26 @@ class SteeringExpert(Controller):
             coulomb_velocity=self.params.coulomb_velocity,
         )
         self.front_end = SensorFrontEnd(
-            self.params, dt, substeps, mode=sensors, delay_steps=delay_steps, counts=encoder_counts
+            self.params,
+            dt,
+            substeps,
+            mode=sensors,
+            delay_steps=delay_steps,
+            counts=encoder_counts,
+            identify_delay=bool(choice("identify_delay", identify_delay, (True, False))),
+            max_delay_steps=max_delay_steps,
         )
-        self.delay_steps = self.front_end.delay_steps
         self.inertia_estimator = InertiaEstimator(coefficients[0], coefficients[2])
         if self.realtime:
             _warm_up(self.params, self.dt, cfg)
             if library is not None:
                 library.candidates(0.0, 0.0, 0.0, 1)  # its first look-up touches every array once
         self.reset()
+
+    @property
+    def delay_steps(self) -> int:
+        """The loop delay (control steps) the expert predicts through: the one given, or the one identified."""
+        return self.front_end.delay_steps
 
     @classmethod
     def from_env(cls, env: Any, **overrides: Any) -> SteeringExpert:
@@ -391,6 +414,7 @@ class SteeringExpert(Controller):
         self._last_start_error = math.inf
         self._stop_correcting = False
         self._cycle_corrupted = False
+        self._cycle_delay_steps = self.delay_steps
         self._job: _PlanJob | None = None
         self._model_key: tuple[Any, ...] | None = None
         self._model = self.params
@@ -579,6 +603,7 @@ class SteeringExpert(Controller):
         self._gains = gains
         self._plan, self._k, self._cycle_states, self._cycle_torques = plan, 0, [], []
         self._cycle_corrupted = False
+        self._cycle_delay_steps = self.delay_steps
         self._cycle_start_error = record["start_error"]
         self.diagnostics["mode"] = "steer"
 
@@ -773,8 +798,14 @@ class SteeringExpert(Controller):
         record["end_error"] = end_error
         record["end_speed"] = float(np.max(np.abs(state[2:])))
         record["end_deviation"] = float(np.max(np.abs(state_deviation(state, plan.states[-1]))))
+        # States predicted through a delay that changed mid-cycle mix two models of the loop: they teach nothing.
+        delay_changed = self.delay_steps != self._cycle_delay_steps
         if self.identify and self._cycle_corrupted:
             self.diagnostics["last_fault"] = "cycle had non-finite observations: not used for identification"
+        elif self.identify and delay_changed:
+            self.diagnostics["last_fault"] = (
+                "the loop delay was identified during the cycle: not used for identification"
+            )
         elif self.identify:
             if measured.shape == plan.states.shape:
                 self.estimator.update(measured, self.dt, plan.states, record["H_used"], record["friction_used"])
@@ -789,7 +820,7 @@ class SteeringExpert(Controller):
                     self.diagnostics["last_fault"] = estimator.last_fault
                     estimator.last_fault = ""
         self.diagnostics["H_estimate"] = self.H_estimate
-        if not plan.via:
+        if not plan.via and not delay_changed:
             self._stop_correcting = end_error >= 0.5 * self._cycle_start_error
         self._plan, self._cycle_states = None, []
 

@@ -84,6 +84,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from underactuated2r._validate import choice, finite, finite_array, integer, nonnegative
+from underactuated2r.control.delay_identification import DEFAULT_MAX_DELAY_STEPS, DelayIdentifier
 from underactuated2r.model import STATE_DIM, ArmParameters, step_into, step_jacobians, validate_integration
 
 __all__ = [
@@ -485,6 +486,12 @@ class SensorFrontEnd:
     ``resolution`` is the dead band a controller should respect: zero for exact state,
     the filter's ``resolution`` (at least one count) with an encoder.
 
+    With ``identify_delay=True`` a ``DelayIdentifier`` (candidates 0 to
+    ``max_delay_steps``, starting from ``delay_steps``) watches the exact readings and the
+    commanded torques; when it moves its estimate, ``delay_steps`` follows and the torques
+    in flight become the last ones commanded. With an encoder the delay stays where it is
+    (the identifier needs exact readings). ``reset`` returns to the delay given.
+
     Per control step: ``state = front.observe(measured)`` gives the state at which the
     next torque will act, then ``front.commanded(torque)`` with the torque the plant will
     receive. ``observe(None)`` is a step whose reading was lost.
@@ -499,6 +506,8 @@ class SensorFrontEnd:
         mode: str = "auto",
         delay_steps: int = 0,
         counts: int | None = None,
+        identify_delay: bool = False,
+        max_delay_steps: int = DEFAULT_MAX_DELAY_STEPS,
         **estimator_options: Any,
     ) -> None:
         if params is not None and not isinstance(params, ArmParameters):
@@ -506,8 +515,26 @@ class SensorFrontEnd:
         self.params = params or ArmParameters()
         self.dt, self.substeps = validate_integration(dt, substeps)
         self.mode = choice("sensors", mode, SENSOR_MODES)
-        self.delay_steps = integer("delay_steps (control steps)", delay_steps, low=0, high=1000)
+        self.told_delay_steps = integer("delay_steps (control steps)", delay_steps, low=0, high=1000)
+        self.delay_steps = self.told_delay_steps
         self.counts = None if counts is None else integer("encoder_counts", counts, low=4, high=10**9)
+        if not isinstance(identify_delay, bool):
+            raise ValueError(f"identify_delay must be True or False, got {identify_delay!r}")
+        self.delay_identifier: DelayIdentifier | None = None
+        if identify_delay:
+            max_delay_steps = integer("max_delay_steps (control steps)", max_delay_steps, low=0, high=1000)
+            if self.told_delay_steps > max_delay_steps:
+                raise ValueError(
+                    f"delay_steps must lie in [0, max_delay_steps = {max_delay_steps}] when the delay is identified,"
+                    f" got {self.told_delay_steps}"
+                )
+            self.delay_identifier = DelayIdentifier(
+                self.params,
+                self.dt,
+                self.substeps,
+                max_delay_steps=max_delay_steps,
+                initial_delay_steps=self.told_delay_steps,
+            )
         unknown = set(estimator_options) - {"speed_noise", "process_noise", "model_error", "speed_measurements"}
         if unknown:
             raise ValueError(f"unknown estimator option(s) {sorted(unknown)}")
@@ -519,7 +546,12 @@ class SensorFrontEnd:
         """Forget the episode: the next ``observe`` is its first reading."""
         self.in_use = "encoder" if self.mode == "encoder" else "exact"
         self.estimator: StateEstimator | None = None
+        self.delay_steps = self.told_delay_steps
+        if self.delay_identifier is not None:
+            self.delay_identifier.reset()
         self._pending: collections.deque[float] = collections.deque([0.0] * self.delay_steps)
+        history = self.delay_identifier.max_delay_steps if self.delay_identifier is not None else 0
+        self._history: collections.deque[float] = collections.deque([0.0] * history, maxlen=history)
         self._previous: FloatArray | None = None
         self._smallest_step = math.inf
         self._steps: collections.deque[float] = collections.deque(maxlen=4 * MIN_MOVING_STEPS)
@@ -552,6 +584,10 @@ class SensorFrontEnd:
             self._look_for_an_encoder(z)
         if self.in_use == "encoder":
             return self._filtered(z)
+        if self.delay_identifier is not None:
+            identified = self.delay_identifier.observe(z)
+            if identified != self.delay_steps:
+                self._use_delay(identified)
         if z is None:  # exact state with a lost reading: predict from the last one
             z = self._previous if self._previous is not None else np.zeros(STATE_DIM)
         self._previous = z.copy()
@@ -563,9 +599,18 @@ class SensorFrontEnd:
         torque = finite("torque (N m)", torque)
         if self.estimator is not None:
             self.estimator.commanded(torque)
+        if self.delay_identifier is not None:
+            self.delay_identifier.commanded(torque)
+            self._history.append(torque)
         self._pending.append(torque)
         if len(self._pending) > self.delay_steps:
             self._pending.popleft()
+
+    def _use_delay(self, delay_steps: int) -> None:
+        # The torques in flight under the new delay are the last ``delay_steps`` commanded ones.
+        self.delay_steps = delay_steps
+        recent = list(self._history)[len(self._history) - delay_steps :] if delay_steps else []
+        self._pending = collections.deque(recent)
 
     def _rolled(self, x: FloatArray) -> FloatArray:
         if not self.delay_steps:
