@@ -117,7 +117,7 @@ class Teacher:
         self.scale = float(base.coefficient_scale)
         self.period = float(base.period)
         self.speed_scale = float(base.plant.speed_scale)
-        self.expert = SteeringExpert.from_env(base.plant)
+        self.expert = SteeringExpert.from_env(base.plant, objective="effort")  # the fixed period of the cycle env
         env.close()
         planner = self.expert.planner
         if planner.config.n_basis != base.n_basis or abs(planner.period - self.period) > 1e-9:

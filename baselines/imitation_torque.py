@@ -111,7 +111,11 @@ def make_teacher(env: gym.Env) -> SteeringExpert:
     """The expert on the learner's clock: fixed period, a failed plan brakes for one whole period."""
     period = PERIOD_STEPS * env.unwrapped.dt
     return SteeringExpert.from_env(
-        env, period=period, planner_config=PlannerConfig(max_period_factor=1.0), brake_time=period
+        env,
+        period=period,
+        planner_config=PlannerConfig(max_period_factor=1.0),
+        brake_time=period,
+        objective="effort",
     )
 
 

@@ -168,7 +168,8 @@ def main() -> None:
         f"- wall time: {elapsed:.0f} s (machine and git commit at the end); executor: {ran_on['executor']}"
         f" ({ran_on['workers']} worker{'s' if ran_on['workers'] != 1 else ''})",
         "- env defaults: dt = 0.01 s, 8 RK4 substeps, torque limit 5 N m, 10 s episodes; expert defaults "
-        "(T = 1 s, eta = 0, 8 Legendre terms).",
+        "(objective time: each cycle at the shortest period whose peak torque fits 0.9 x the limit; eta = 0,"
+        " 8 Legendre terms).",
         "",
         "## (a) Paper cases (exact model)",
         "",

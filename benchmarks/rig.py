@@ -8,7 +8,8 @@ Usage::
 
 Every condition runs the expert as a user would put it on hardware: built with the
 nominal model (``params=ArmParameters()``), told the loop delay where one is known
-(``delay_steps``), nothing else. The plant is perturbed with the wrappers of
+(``delay_steps``), nothing else; the rows "not told" leave the delay to its
+identification (``identify_delay``, the default). The plant is perturbed with the wrappers of
 ``underactuated2r.envs.perturbations`` (``EncoderQuantization``, ``ActionDelay``,
 ``realistic_rig``) and env kwargs (``b2``, ``coulomb2``). Success is the project's strict
 tolerance (0.01 rad, 0.05 rad/s, held to the end of the 10 s episode) on
@@ -72,6 +73,14 @@ def conditions() -> list[Condition]:
                 {},
                 delay_steps=steps,
                 goal=0.8 if steps == 3 else None,
+            )
+        )
+    for steps in (3, 5):
+        out.append(
+            Condition(
+                f"action delay {steps} steps ({10 * steps} ms), not told (identified)",
+                lambda env, steps=steps: apply_perturbations(env, action_delay=steps),
+                {},
             )
         )
     for scale in (0.95, 1.05):

@@ -315,7 +315,8 @@ def test_the_experts_own_cycle_solution_converges_in_one_cycle() -> None:
     env = gym.make(underactuated2r.CYCLE_ENV_ID)
     base: Underactuated2RCycleEnv = env.unwrapped
     _, info = env.reset(seed=0, options=paper_cases()[0].options())
-    expert = underactuated2r.SteeringExpert.from_env(base.plant, library=None)
+    # The cycle env's period is fixed: the expert's effort objective plans at it.
+    expert = underactuated2r.SteeringExpert.from_env(base.plant, library=None, objective="effort")
     plan = expert.planner.plan(info["state"], info["target"])
     assert plan.success and plan.period == pytest.approx(base.period)
     action = plan.coefficients / base.coefficient_scale

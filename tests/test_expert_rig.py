@@ -50,10 +50,17 @@ def test_a_delay_it_is_told_is_compensated() -> None:
 
 def test_unknown_bearing_friction_is_identified_and_the_expert_converges() -> None:
     plant = {"b2": 1e-3, "coulomb2": 1e-3}
+    default = evaluate_policy(
+        lambda env: SteeringExpert.from_env(env, params=NOMINAL), random_suite(3, seed=77), env_kwargs=plant
+    )
+    assert default.summary["success_rate"] == 1.0
     experts: list[SteeringExpert] = []
 
+    # The fit is checked on 1 s cycles: the time objective's shorter cycles carry less
+    # friction evidence each (its Coulomb term comes out about a third low), which its
+    # convergence above tolerates.
     def factory(env: gym.Env) -> SteeringExpert:
-        experts.append(SteeringExpert.from_env(env, params=NOMINAL))
+        experts.append(SteeringExpert.from_env(env, params=NOMINAL, objective="effort"))
         return experts[-1]
 
     result = evaluate_policy(factory, random_suite(3, seed=77), env_kwargs=plant)

@@ -50,9 +50,10 @@ def test_one_cycle_rest_to_rest_on_exact_model(planner: CyclePlanner) -> None:
     end = states[-1]
     assert np.max(np.abs(end[:2] - [0.5, 0.8])) < 1e-6
     assert np.max(np.abs(end[2:])) < 1e-5
-    # The continuous flow with the same acceleration lands within the ZOH discretisation error.
+    # The continuous flow with the same acceleration lands within the ZOH discretisation error,
+    # which is first order in dt / T: a shorter period has fewer control steps per cycle.
     cont = integrate_acceleration_polynomial(PARAMS, x0, coeffs, plan.period, 2000)
-    assert np.max(np.abs(cont[:2] - [0.5, 0.8])) < 0.05
+    assert np.max(np.abs(cont[:2] - [0.5, 0.8])) < 0.05 / plan.period
 
 
 def test_residual_start_speed_is_removed(planner: CyclePlanner) -> None:
@@ -117,10 +118,12 @@ def test_H_identification_from_one_noiseless_cycle() -> None:
 
 @pytest.mark.parametrize(("b2", "coulomb2"), [(1e-3, 1e-3), (1e-3, 0.0), (0.0, 1e-3), (3e-3, 5e-4)])
 def test_passive_friction_identified_with_H_from_noiseless_cycles(b2: float, coulomb2: float) -> None:
-    # The plans ignore the friction; the plant has it. Three cycles, as the expert would run them.
+    # The plans ignore the friction; the plant has it. Three 1 s cycles, as the expert with the
+    # effort objective runs them (the estimator is under test here, not the choice of period).
     plant = PARAMS.replace(b2=b2, coulomb2=coulomb2)
     d = PARAMS.coefficients()[2]
-    planner = CyclePlanner(PARAMS, 0.01, 5.0, library=default_library(PARAMS.H))
+    config = PlannerConfig(objective="effort")
+    planner = CyclePlanner(PARAMS, 0.01, 5.0, config=config, library=default_library(PARAMS.H, objective="effort"))
     est = HEstimator(PARAMS.H, friction=True, coulomb_velocity=PARAMS.coulomb_velocity)
     for x0, target in [((0.0, 0.5), (0.5, 0.8)), ((0.3, -0.9), (-0.2, -0.4)), ((1.0, 2.0), (1.4, 1.2))]:
         start = np.array([*x0, 0.0, 0.0])

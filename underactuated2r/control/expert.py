@@ -74,10 +74,11 @@ busy 2-core machine its hand-offs cost milliseconds themselves.
   and one that failed leaves the decision to a plan from the measured state.
 - **The first cycle** has no previous one: the arm starts at rest and holds (zero torque)
   for the few steps its plan takes, then runs the very cycle the synchronous expert runs
-  at t = 0, as many control steps later (about 0.06 s at the default budget).
+  at t = 0, as many control steps later (median 0.3 s at the default budget with the
+  time objective, whose minimax descent is most of the work).
 
 ``realtime=False`` (the default) plans synchronously at the cycle start: one call then
-takes the whole plan (tens to hundreds of milliseconds). It is the default because its
+takes the whole plan (tens of milliseconds to about a second). It is the default because its
 first cycle starts at t = 0, which the published convergence times measure; on a real
 loop with a fixed period, pass ``realtime=True`` (``benchmarks/results/latency.md``).
 """
@@ -99,6 +100,7 @@ from underactuated2r.control.delay_identification import DEFAULT_MAX_DELAY_STEPS
 from underactuated2r.control.identification import HEstimator, InertiaEstimator
 from underactuated2r.control.planner import (
     ITERATION_OVERHEAD_WORK,
+    OBJECTIVES,
     CyclePlan,
     CyclePlanner,
     PlannerConfig,
@@ -123,6 +125,8 @@ from underactuated2r.model import (
 
 #: Width of the dead band in sensor resolutions (see ``_should_hold``).
 DEAD_BAND_COUNTS = 2.0
+#: Legendre terms of the warm-start library that a larger basis of the time objective pads with zeros.
+LIBRARY_BASIS = 8
 
 __all__ = [
     "SteeringExpert",
@@ -199,7 +203,9 @@ class SteeringExpert(Controller):
         params: the expert's model of the arm (possibly wrong); default the nominal arm.
         dt: control step (s) of the env it drives.
         torque_limit: the env's torque limit (N m).
-        period: default cycle period ``T`` (s); stretched per cycle when the torque needs it.
+        period: the cycle period ``T`` (s) of the ``"effort"`` objective, stretched per cycle
+            when the torque needs it; with ``"time"`` the reference at which plans are
+            searched and ranked, and ``max_period_factor`` times it is the ceiling.
         eta: error contraction per cycle (29), in ``[0, 1)``. Default 0: one-cycle
             rest-to-rest. A rest-to-rest maneuver does not shrink with the error (the
             system is not small-time locally controllable), so contracting in several cycles costs more cycles without making any of
@@ -232,6 +238,14 @@ class SteeringExpert(Controller):
             ``"encoder"`` (always filter); see ``SensorFrontEnd``.
         encoder_counts: the encoder's counts per turn, if known (default: from its readings).
         identify_friction: fit the passive joint's friction with ``H`` (needs ``identify``).
+        objective: ``"time"`` (default): each cycle runs at the shortest period, in whole
+            control steps, whose planned peak torque fits the planner's ``torque_margin``
+            (0.9) times the limit, with the plan of least normalised peak torque;
+            ``"effort"``: the least-effort plan at ``period``, stretched only when the
+            torque needs it. Overrides ``planner_config.objective``. With ``"time"``,
+            ``PlannerConfig(n_basis=10)`` plans shorter cycles still (``docs/expert.md``).
+        min_period: the floor (s) of the ``"time"`` objective's period (default: the
+            planner config's, 0.1 s); at least ``dt``.
         planning_budget: planning work per control step, in milliseconds of the model's
             estimated kernel time (counted, not timed; one estimated millisecond took about
             2 ms of CPU time on the project's shared 2-core Xeon).
@@ -281,6 +295,8 @@ class SteeringExpert(Controller):
         identify_delay: bool = True,
         max_delay_steps: int = DEFAULT_MAX_DELAY_STEPS,
         identify_friction: bool = True,
+        objective: str = "time",
+        min_period: float | None = None,
     ) -> None:
         super().__init__(dt, torque_limit, speed_scale)
         if params is not None and not isinstance(params, ArmParameters):
@@ -310,9 +326,15 @@ class SteeringExpert(Controller):
         self.tracking = tracking or TrackingWeights()
         self.seed = int(seed)
         self.horizon_steps = None if horizon_steps is None else int(horizon_steps)
+        self.objective = choice("objective", objective, OBJECTIVES)
         cfg = planner_config or PlannerConfig(substeps=substeps)
+        if min_period is not None:
+            min_period = finite("min_period", min_period, low=self.dt, high=100.0)
+        cfg = dataclasses.replace(cfg, objective=self.objective, min_period=min_period or cfg.min_period)
         if library is True:
-            library = default_library(round(self.params.H, 6), cfg.n_basis, cfg.coarse_steps)
+            # A larger basis of the time objective starts from the 8-term library, padded with zeros.
+            library_basis = min(cfg.n_basis, LIBRARY_BASIS) if self.objective == "time" else cfg.n_basis
+            library = default_library(round(self.params.H, 6), library_basis, cfg.coarse_steps, self.objective)
         elif library is False:
             library = None
         self.planner = CyclePlanner(self.params, dt, torque_limit, period, eta, cfg, library, seed)
@@ -538,6 +560,13 @@ class SteeringExpert(Controller):
         # each cycle is a large maneuver, and a model error makes it land no closer.
         if not (np.all(e <= POS_TOL) and np.all(speed <= VEL_TOL)):
             return False
+        if self._stop_correcting and self.objective == "time" and self.horizon_steps is not None:
+            # The hold damps joint 1 only, so the passive joint drifts at its speed: stop correcting only if
+            # that drift stays inside the tolerance until the episode ends. The short cycles of the time
+            # objective leave residual speeds of about 1e-3 rad/s under model error, enough to drift out.
+            remaining = max(self.horizon_steps - self.step_count, 0) * self.dt
+            if e[1] + speed[1] * remaining > POS_TOL:
+                return False
         return self._stop_correcting
 
     def _guard_estimate(self) -> None:

@@ -25,7 +25,15 @@ batched integration per iteration.
 Without friction the equations are homogeneous of degree 2 in time derivatives, so in
 the normalised coefficients ``a`` a rest-to-rest solution does not depend on ``T``: ``T``
 only scales accelerations and torques by ``1 / T^2``. Feasibility is geometric, so the
-planner solves in normalised time and then stretches ``T`` until the peak torque fits.
+planner solves in normalised time and then picks ``T``. With ``PlannerConfig.objective =
+"time"`` (the default) it takes the solution of least normalised peak torque
+(``normalised_peak``), lowers that peak further by minimax descent over the solution set
+(sequential linear programming: the cycle has ``K - 4`` free directions), and runs it at
+the shortest whole number of control steps whose peak fits ``torque_margin`` times the
+limit, between a floor (``min_period``) and a ceiling (``max_period_factor`` times the
+default period), re-solved and re-checked at that period (the control-step discretisation
+and friction make the scaling inexact). With ``"effort"`` it keeps the default period,
+stretched only when the torque needs it, and the least-effort solution.
 Warm starts come from the previous plan and from a library of rest-to-rest solutions over
 ``(theta2(0), e1, e2)`` (the problem is invariant under a shift of theta1 and under the
 mirror ``theta -> -theta``), then from random multi-starts, then from intermediate
@@ -42,8 +50,8 @@ unlimited budget: one batch per kernel call, the same arithmetic, the same resul
 The warm-start library is built once per ``H`` and cached on disk
 (``default_library``, ``library_cache_root``). Its cache key covers everything
 that determines it: the package version, the source of this module and of the model,
-the ``.npz`` layout and the library's own settings, so a code change never reuses a
-stale library.
+the ``.npz`` layout, the planner objective and the library's own settings, so a code
+change never reuses a stale library.
 """
 
 from __future__ import annotations
@@ -64,7 +72,7 @@ from numpy.typing import NDArray
 import underactuated2r
 from underactuated2r import model as _model
 from underactuated2r._progress import notice
-from underactuated2r._validate import finite, integer, positive
+from underactuated2r._validate import choice, finite, integer, positive
 from underactuated2r.metrics import wrap_angle
 from underactuated2r.model import (
     BLOCK_EVALUATION_NS,
@@ -78,6 +86,7 @@ from underactuated2r.model.rollouts import basis_matrix
 
 __all__ = [
     "LIBRARY_SCHEMA",
+    "OBJECTIVES",
     "CyclePlan",
     "CyclePlanner",
     "PlannerConfig",
@@ -91,8 +100,10 @@ __all__ = [
     "library_cache_path",
     "library_cache_root",
     "library_source_files",
+    "normalised_peak",
     "paper_family_coefficients",
     "run_to_end",
+    "select_plan",
     "solve_batch",
     "solve_batch_steps",
     "with_H",
@@ -104,6 +115,9 @@ T = TypeVar("T")
 
 #: Version of the library's ``.npz`` layout (the arrays ``SolutionLibrary.save`` writes).
 LIBRARY_SCHEMA = 1
+
+#: What a plan is chosen for: the shortest period the torque limit allows, or the least effort at the default period.
+OBJECTIVES = ("time", "effort")
 
 
 def paper_family_coefficients(a1: float, a2: float, a3: float) -> FloatArray:
@@ -134,10 +148,17 @@ class PlannerConfig:
     """Tuning of ``CyclePlanner`` (defaults chosen on tuning seeds < 10_000).
 
     Attributes:
+        objective: ``"time"``: each cycle runs at the shortest period (whole control steps,
+            at least ``min_period``) whose planned peak torque fits the margin, with the
+            plan of least normalised peak torque (``normalised_peak``), improved by a
+            minimax descent; ``"effort"``: the default period, stretched only when the
+            torque needs it, and the least-effort plan.
         n_basis: number of Legendre terms ``K`` (>= 4: four shooting equations).
         substeps: RK4 substeps per control step of the planning model's discrete flow.
         torque_margin: plans keep ``peak |tau| <= torque_margin * torque_limit``.
-        max_period_factor: the period never grows beyond this multiple of the default.
+        max_period_factor: the period never grows beyond this multiple of the default
+            (the ceiling of both objectives).
+        min_period: the shortest period (s) of the ``"time"`` objective (the floor).
         tolerance: shooting residual accepted (rad, and rad for speed times ``T``).
         max_iterations: LM iterations per solve.
         coarse_steps: RK4 steps per period of the continuous model used for the search.
@@ -146,8 +167,11 @@ class PlannerConfig:
         n_random: random multi-starts when warm starts fail.
         random_scale: (low, high) of the log-uniform scale of random normalised starts.
         library_candidates: library solutions tried per solve.
+        minimax_candidates: ``"time"``: how many of the least-peak solutions the minimax descent improves.
+        minimax_iterations: ``"time"``: descent iterations per candidate (0: select only).
     """
 
+    objective: str = "time"
     n_basis: int = 8
     substeps: int = 4
     torque_margin: float = 0.9
@@ -160,12 +184,19 @@ class PlannerConfig:
     n_random: int = 24
     random_scale: tuple[float, float] = (20.0, 600.0)
     library_candidates: int = 6
+    min_period: float = 0.1
+    minimax_candidates: int = 1
+    minimax_iterations: int = 20
 
     def __post_init__(self) -> None:
+        choice("PlannerConfig.objective", self.objective, OBJECTIVES)
         integer("PlannerConfig.n_basis", self.n_basis, low=4, high=16)
         integer("PlannerConfig.substeps", self.substeps, low=1, high=1000)
         finite("PlannerConfig.torque_margin", self.torque_margin, low=0.0, high=1.0, low_open=True)
         finite("PlannerConfig.max_period_factor", self.max_period_factor, low=1.0)
+        finite("PlannerConfig.min_period", self.min_period, low=0.0, high=100.0, low_open=True)
+        integer("PlannerConfig.minimax_candidates", self.minimax_candidates, low=1, high=100)
+        integer("PlannerConfig.minimax_iterations", self.minimax_iterations, low=0, high=1000)
 
 
 @dataclass
@@ -193,12 +224,49 @@ class CyclePlan:
         return float(np.sum(self.torques**2) * dt)
 
 
+def normalised_peak(torques: FloatArray, period: float) -> FloatArray:
+    """``max |tau| * T^2`` of each row of ``torques`` ``(N, n)`` planned at period ``T``.
+
+    Without friction a rest-to-rest plan in normalised time runs at any period with torques
+    ``proportional to 1 / T^2``, so this is the peak it needs at ``T = 1 s``, and the shortest
+    period whose peak fits a bound ``L`` is ``sqrt(normalised_peak / L)``.
+    """
+    tau = np.atleast_2d(np.asarray(torques, dtype=np.float64))
+    return np.asarray(np.max(np.abs(tau), axis=1) * period**2)
+
+
+def select_plan(objective: str, torques: FloatArray, period: float, dt: float, limit: float) -> int | None:
+    """The row of ``torques`` ``(N, n)`` (solutions planned at ``period``) that ``objective`` picks.
+
+    ``"time"``: the least normalised peak torque, the plan that fits ``limit`` at the
+    shortest period. ``"effort"``: the least effort (``sum tau^2 dt``) among the rows whose
+    peak is within ``limit``; None when none is.
+    """
+    objective = choice("objective", objective, OBJECTIVES)
+    tau = np.atleast_2d(np.asarray(torques, dtype=np.float64))
+    if tau.shape[0] == 0:
+        return None
+    if objective == "time":
+        return int(np.argmin(normalised_peak(tau, period)))
+    feasible = np.max(np.abs(tau), axis=1) <= limit
+    if not np.any(feasible):
+        return None
+    effort = np.sum(tau**2, axis=1) * dt
+    return int(np.flatnonzero(feasible)[np.argmin(effort[feasible])])
+
+
 #: Work (estimated ns, like the kernel costs) of one solver iteration's dense algebra and bookkeeping.
 ITERATION_OVERHEAD_WORK = 40_000.0
 #: Work of one kernel call's Python wrapper (validation, broadcasting, dispatch).
 KERNEL_CALL_WORK = 10_000.0
 #: Work per control step of one exact-rollout kernel call that does not depend on its rows.
 ZOH_STEP_CALL_WORK = 300.0
+#: Work of one iteration of Lawson's algorithm in a minimax step (a few small dense products and a 4 x 4 solve).
+LAWSON_ITERATION_WORK = 20_000.0
+#: Lawson iterations per minimax step.
+LAWSON_ITERATIONS = 30
+#: Chord iterations that bring a minimax step back onto the solution set of the cycle equations.
+RESTORATION_ITERATIONS = 8
 
 
 class PlanningWork:
@@ -673,7 +741,8 @@ class CyclePlanner:
         plan's. The period and the end state ``plan.goal`` are kept. Returns the best
         iterate (the plan itself, rolled out from ``state``, if no step improves it), with
         ``success`` when its residual is within ``tolerance`` and its torque within the
-        limit; None when no rollout was finite.
+        margin (the ``"effort"`` objective) or the limit (``"time"``, whose plans already
+        spend the margin); None when no rollout was finite.
         """
         cfg = self.config
         x0 = np.asarray(state, dtype=np.float64).reshape(4)
@@ -700,7 +769,10 @@ class CyclePlanner:
         if best is None:
             return None
         norm, a, states, torques = best
-        success = norm <= tolerance and float(np.max(np.abs(torques))) <= cfg.torque_margin * self.torque_limit
+        # A plan of the time objective already spends the margin; the small move of a refinement may use the
+        # headroom above it, up to the limit itself.
+        bound = self.torque_limit if cfg.objective == "time" else cfg.torque_margin * self.torque_limit
+        success = norm <= tolerance and float(np.max(np.abs(torques))) <= bound
         return CyclePlan(
             success, plan.reason, a, plan.period, plan.goal, states, torques, norm,
             plan.iterations, plan.candidates, plan.solve_time, plan.via,
@@ -710,9 +782,11 @@ class CyclePlanner:
         cfg, parts = self.config, []
         if previous is not None and previous.shape == (cfg.n_basis,) and np.all(np.isfinite(previous)):
             parts.append(previous[None])
-        if self.library is not None and self.library.coefficients.shape[-1] == cfg.n_basis:
+        if self.library is not None and self.library.coefficients.shape[-1] <= cfg.n_basis:
             e = goal[:2] - x0[:2]
-            parts.append(self.library.candidates(x0[1], e[0], e[1], cfg.library_candidates))
+            found = self.library.candidates(x0[1], e[0], e[1], cfg.library_candidates)
+            # The Legendre basis is nested: a solution in fewer terms is one in more, with the extra ones zero.
+            parts.append(np.pad(found, ((0, 0), (0, cfg.n_basis - found.shape[1]))))
         return np.concatenate(parts) if parts else np.zeros((0, cfg.n_basis))
 
     def _random(self, count: int) -> FloatArray:
@@ -751,6 +825,169 @@ class CyclePlanner:
         return a2[good], n2[good], states, torques, its + its2
 
     def _solve(
+        self, model: ArmParameters, x0: FloatArray, goal: FloatArray, previous: FloatArray | None, work: PlanningWork
+    ) -> Generator[None, None, CyclePlan]:
+        if self.config.objective == "time":
+            return (yield from self._solve_time(model, x0, goal, previous, work))
+        return (yield from self._solve_effort(model, x0, goal, previous, work))
+
+    def _solve_time(
+        self, model: ArmParameters, x0: FloatArray, goal: FloatArray, previous: FloatArray | None, work: PlanningWork
+    ) -> Generator[None, None, CyclePlan]:
+        """The least-normalised-peak solution, improved by minimax descent, at the shortest period that fits.
+
+        The search and the descent run at the default period (in normalised time its
+        discretisation is fine enough to rank plans); the chosen plan is then solved
+        again at its own period, whose peak is checked: the control-step discretisation,
+        and friction where the model has it, make the ``1 / T^2`` scaling inexact, so a
+        period whose re-solved peak is over the margin grows and is solved again.
+        """
+        cfg = self.config
+        limit = cfg.torque_margin * self.torque_limit
+        reference = self.period
+        total_candidates, total_iterations = 0, 0
+        for starts in (self._starts(x0, goal, previous, model.H), self._random(cfg.n_random)):
+            if starts.shape[0] == 0:
+                continue
+            total_candidates += starts.shape[0]
+            a, _, states, torques, its = yield from self._converge(model, x0, goal, starts, reference, work)
+            total_iterations += its
+            if a.shape[0] == 0:
+                continue
+            exact = ShootingProblem(model, self.dt, cfg.substeps, cfg.n_basis, reference)
+            best: tuple[float, FloatArray] | None = None
+            for i in np.argsort(normalised_peak(torques, reference))[: cfg.minimax_candidates]:
+                a_i, tau_i, its = yield from self._minimax_steps(exact, x0, goal, a[i], states[i], torques[i], work)
+                total_iterations += its
+                peak = float(normalised_peak(tau_i[None], reference)[0])
+                if best is None or peak < best[0]:
+                    best = (peak, a_i)
+            assert best is not None
+            plan = yield from self._at_shortest_period(model, x0, goal, best[1], best[0], limit, work)
+            total_iterations += plan.iterations
+            plan.iterations, plan.candidates = total_iterations, total_candidates
+            if plan.success:
+                return plan
+        return CyclePlan(
+            False, "no solution inside the torque limit", np.full(cfg.n_basis, np.nan), self.period, goal,
+            iterations=total_iterations, candidates=total_candidates,
+        )  # fmt: skip
+
+    def period_for(self, peak: float, limit: float) -> float:
+        """The shortest period, in whole control steps within the floor and the ceiling, for a plan of this normalised peak."""
+        cfg = self.config
+        floor = self._round_period(cfg.min_period)
+        period = self._round_period(math.sqrt(max(peak, 0.0) / limit))
+        return min(max(period, floor), self._ceiling())
+
+    def _ceiling(self) -> float:
+        return math.floor(self.config.max_period_factor * self.period / self.dt + 1e-9) * self.dt
+
+    def _at_shortest_period(
+        self,
+        model: ArmParameters,
+        x0: FloatArray,
+        goal: FloatArray,
+        a: FloatArray,
+        peak: float,
+        limit: float,
+        work: PlanningWork,
+    ) -> Generator[None, None, CyclePlan]:
+        """Solve again at ``period_for(peak)`` and check the peak; a step longer (or as the peak says) while over."""
+        cfg = self.config
+        period = self.period_for(peak, limit)
+        iterations = 0
+        for _ in range(4):
+            a2, n2, st, tq, its = yield from self._converge(model, x0, goal, a[None], period, work)
+            iterations += its
+            if a2.shape[0] == 0:
+                break
+            pk = float(np.max(np.abs(tq[0])))
+            if pk <= limit:
+                return CyclePlan(
+                    True, f"solved at the shortest period, {period:.2f} s", a2[0], period, goal, st[0], tq[0],
+                    float(n2[0]), iterations,
+                )  # fmt: skip
+            a = a2[0]
+            longer = max(period + self.dt, self._round_period(period * math.sqrt(pk / limit)))
+            if longer > self._ceiling() + 1e-9:
+                break
+            period = longer
+        return CyclePlan(
+            False, "no solution inside the torque limit", np.full(cfg.n_basis, np.nan), period, goal,
+            iterations=iterations,
+        )  # fmt: skip
+
+    def _minimax_steps(
+        self,
+        problem: ShootingProblem,
+        x0: FloatArray,
+        goal: FloatArray,
+        a: FloatArray,
+        states: FloatArray,
+        torques: FloatArray,
+        work: PlanningWork,
+    ) -> Generator[None, None, tuple[FloatArray, FloatArray, int]]:
+        """Lower the peak torque of the solution ``a`` while keeping it a solution (sequential linear programming).
+
+        Each iteration linearises the torque profile and the shoot residuals by forward
+        differences (one batched rollout), takes the step of least linearised peak that also
+        cancels the linearised residual, inside a trust region, and brings it back onto the
+        solution set with a few chord Gauss-Newton iterations. A step is kept when the peak
+        falls by at least a tenth of what the linearisation promised. Returns the
+        coefficients, their torques and the iterations run.
+        """
+        cfg = self.config
+        k = a.size
+        a, tau = a.copy(), torques.copy()
+        r = states[-1] - goal
+        r[2:] *= problem.period
+        peak = float(np.max(np.abs(tau)))
+        radius = 0.1 * (1.0 + float(np.max(np.abs(a))))
+        weights = np.full(tau.size, 1.0 / tau.size)
+        iterations = 0
+        for iterations in range(1, cfg.minimax_iterations + 1):  # noqa: B007
+            h = 1e-6 * (1.0 + float(np.max(np.abs(a))))
+            if work.exhausted:
+                yield
+            work.charge(ITERATION_OVERHEAD_WORK)
+            st, tq = yield from problem.rollout_steps(x0, a[None] + h * np.eye(k), work)
+            rp = st[:, -1] - goal
+            rp[:, 2:] *= problem.period
+            jr = ((rp - r) / h).T
+            jt = ((tq - tau) / h).T
+            step, predicted, weights = yield from _least_peak_step(jt, tau, jr, r, radius, weights, work)
+            if step is None:
+                radius *= 0.5
+                continue
+            trial, restored = a + step, None
+            system = jr @ jr.T
+            for _ in range(RESTORATION_ITERATIONS):
+                st2, tq2 = yield from problem.rollout_steps(x0, trial[None], work)
+                r2 = st2[0, -1] - goal
+                r2[2:] *= problem.period
+                if np.linalg.norm(r2) <= 1e-7:
+                    restored = (r2, tq2[0])
+                    break
+                if work.exhausted:
+                    yield
+                work.charge(ITERATION_OVERHEAD_WORK)
+                try:
+                    trial = trial - jr.T @ np.linalg.solve(system, r2)
+                except np.linalg.LinAlgError:
+                    break
+            if restored is not None and peak - float(np.max(np.abs(restored[1]))) > 0.1 * predicted:
+                gain = peak - float(np.max(np.abs(restored[1])))
+                a, (r, tau), peak = trial, restored, float(np.max(np.abs(restored[1])))
+                if gain > 0.6 * predicted:
+                    radius *= 2.0
+            else:
+                radius *= 0.4
+            if predicted < 1e-3 * peak:
+                break
+        return a, tau, iterations
+
+    def _solve_effort(
         self, model: ArmParameters, x0: FloatArray, goal: FloatArray, previous: FloatArray | None, work: PlanningWork
     ) -> Generator[None, None, CyclePlan]:
         cfg = self.config
@@ -798,6 +1035,65 @@ class CyclePlanner:
         )  # fmt: skip
 
 
+def _least_peak_step(
+    jt: FloatArray,
+    tau: FloatArray,
+    jr: FloatArray,
+    r: FloatArray,
+    radius: float,
+    weights: FloatArray,
+    work: PlanningWork,
+) -> Generator[None, None, tuple[FloatArray | None, float, FloatArray]]:
+    """A step ``d`` of least linearised peak ``max |tau + jt d|`` with ``jr d = -r``, and the reduction it predicts.
+
+    The equality is solved by the least-norm step plus the null space of ``jr``, which
+    leaves a linear Chebyshev problem in ``K - 4`` unknowns, solved by Lawson's algorithm
+    (iteratively reweighted least squares whose weights converge to the active peaks). It
+    is made of small dense products, so it pauses between iterations like every other
+    part of a plan (a linear-programming solver would run in one piece). The step is
+    scaled back into the trust region ``max |d_k| <= radius``: the linearised peak is
+    convex, so a shortened step still predicts a fraction of the reduction. ``weights``
+    (one per control step, summing to 1) start Lawson's iteration: the previous step's
+    final weights, since the peaks that are active change little from one step to the next.
+    Returns the step (None if the algebra failed), the predicted reduction and the weights.
+    """
+    try:
+        d0 = -jr.T @ np.linalg.solve(jr @ jr.T, r)
+        _, _, vt = np.linalg.svd(jr)
+    except np.linalg.LinAlgError:
+        return None, 0.0, weights
+    null = vt[jr.shape[0] :].T
+    c = tau + jt @ d0
+    g = jt @ null
+    start = weights
+    ridge = 1e-12 * float(np.sum(g * g)) + 1e-300
+    z = np.zeros(null.shape[1])
+    for _ in range(LAWSON_ITERATIONS):
+        if work.exhausted:
+            yield
+        work.charge(LAWSON_ITERATION_WORK)
+        system = g.T @ (weights[:, None] * g) + ridge * np.eye(z.size)
+        try:
+            z = -np.linalg.solve(system, g.T @ (weights * c))
+        except np.linalg.LinAlgError:
+            break
+        weights = weights * np.abs(c + g @ z)
+        total = float(np.sum(weights))
+        if not (total > 0.0 and math.isfinite(total)):
+            weights = start
+            break
+        # A floor keeps every control step able to become active again at the next step.
+        weights = np.maximum(weights / total, 1e-9)
+        weights /= np.sum(weights)
+    step = d0 + null @ z
+    size = float(np.max(np.abs(step)))
+    if not math.isfinite(size):
+        return None, 0.0, start
+    if size > radius:
+        step *= radius / size
+    return step, float(np.max(np.abs(tau)) - np.max(np.abs(tau + jt @ step))), weights
+
+
 #: Rough wall time of one library build on 2 cores, for the notice the user sees.
 LIBRARY_BUILD_TIME = "about a minute"
 
@@ -821,11 +1117,12 @@ def library_source_files() -> list[Path]:
     return [Path(__file__), *model_files]
 
 
-def library_cache_key(H: float, n_basis: int, coarse_steps: int) -> str:
-    """A digest of everything a cached library depends on: settings, version, layout and source code."""
+def library_cache_key(H: float, n_basis: int, coarse_steps: int, objective: str = "time") -> str:
+    """A digest of everything a cached library depends on: settings, objective, version, layout and source code."""
+    objective = choice("objective", objective, OBJECTIVES)
     digest = hashlib.sha256()
     digest.update(f"schema={LIBRARY_SCHEMA};version={underactuated2r.__version__};".encode())
-    digest.update(f"H={H:.6f};n_basis={n_basis};coarse_steps={coarse_steps};".encode())
+    digest.update(f"H={H:.6f};n_basis={n_basis};coarse_steps={coarse_steps};objective={objective};".encode())
     for path in library_source_files():
         source = path.read_bytes()
         digest.update(f"{path.name}:{len(source)}:".encode())
@@ -839,15 +1136,20 @@ def library_cache_path(key: str) -> Path:
 
 
 @lru_cache(maxsize=4)
-def default_library(H: float = 1.5, n_basis: int = 8, coarse_steps: int = 60) -> SolutionLibrary:
-    """The warm-start library for a model with this ``H``, built once and cached on disk.
+def default_library(
+    H: float = 1.5, n_basis: int = 8, coarse_steps: int = 60, objective: str = "time"
+) -> SolutionLibrary:
+    """The warm-start library for a model with this ``H`` and planner objective, built once and cached on disk.
 
     The rest-to-rest problem in normalised time depends on the arm only through ``H``, so
-    one library serves every period and torque limit. The build is deterministic (seeded
-    multi-starts), so the same code gives the same library on every machine; it prints one
-    line on stderr while it runs. The cache lives in ``library_cache_root``.
+    one library serves every period and torque limit. Each grid point keeps its
+    least-peak solution, the warm start both objectives use; the objective is part of
+    the cache key so that a library built for one objective is never served to the other
+    once their builds differ. The build is deterministic (seeded multi-starts), so the
+    same code gives the same library on every machine; it prints one line on stderr while
+    it runs. The cache lives in ``library_cache_root``.
     """
-    path = library_cache_path(library_cache_key(H, n_basis, coarse_steps))
+    path = library_cache_path(library_cache_key(H, n_basis, coarse_steps, objective))
     if path.exists():
         try:
             return SolutionLibrary.load(str(path))
@@ -859,7 +1161,7 @@ def default_library(H: float = 1.5, n_basis: int = 8, coarse_steps: int = 60) ->
     )
     # Any arm with this H gives the same planned motion; uniform rods with l1 scaled give it.
     base = ArmParameters()
-    config = PlannerConfig(n_basis=n_basis, coarse_steps=coarse_steps)
+    config = PlannerConfig(objective=objective, n_basis=n_basis, coarse_steps=coarse_steps)
     library = build_library(with_H(base, H), config=config, theta2_grid=np.linspace(0.0, math.pi, 19))
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
