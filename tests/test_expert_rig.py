@@ -103,3 +103,19 @@ def test_an_encoder_is_recognised_and_the_paper_case_converges(differenced: bool
 def test_bad_rig_settings_are_rejected(kwargs: dict, match: str) -> None:
     with pytest.raises(ValueError, match=match):
         SteeringExpert(library=None, **kwargs)
+
+
+def test_an_encoder_raises_the_period_floor_for_its_episode_only() -> None:
+    env = EncoderQuantization(gym.make("Underactuated2R-v0"), 4096)
+    expert = SteeringExpert.from_env(env, params=NOMINAL)
+    floor = expert.planner.config.min_period
+    assert floor < expert.period
+    run(env, expert, paper_cases()[0], 150)
+    assert expert.front_end.in_use == "encoder"
+    assert expert.planner.config.min_period == expert.period
+    expert.reset()
+    assert expert.planner.config.min_period == floor
+    exact = gym.make("Underactuated2R-v0")
+    plain = SteeringExpert.from_env(exact, params=NOMINAL)
+    run(exact, plain, paper_cases()[0], 150)
+    assert plain.planner.config.min_period == floor

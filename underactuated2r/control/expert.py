@@ -245,7 +245,9 @@ class SteeringExpert(Controller):
             torque needs it. Overrides ``planner_config.objective``. With ``"time"``,
             ``PlannerConfig(n_basis=10)`` plans shorter cycles still (``docs/expert.md``).
         min_period: the floor (s) of the ``"time"`` objective's period (default: the
-            planner config's, 0.1 s); at least ``dt``.
+            planner config's, 0.1 s); at least ``dt``. Once the front end recognises an
+            encoder, the floor rises to ``period`` for the rest of the episode: its
+            differenced speeds need long cycles to average over.
         planning_budget: planning work per control step, in milliseconds of the model's
             estimated kernel time (counted, not timed; one estimated millisecond took about
             2 ms of CPU time on the project's shared 2-core Xeon).
@@ -338,6 +340,7 @@ class SteeringExpert(Controller):
         elif library is False:
             library = None
         self.planner = CyclePlanner(self.params, dt, torque_limit, period, eta, cfg, library, seed)
+        self._planner_config = self.planner.config
         coefficients = self.params.coefficients()
         self.identify_friction = bool(choice("identify_friction", identify_friction, (True, False)))
         self.estimator = HEstimator(
@@ -422,6 +425,8 @@ class SteeringExpert(Controller):
     def reset(self) -> None:
         super().reset()
         self.planner.rng = np.random.default_rng(self.seed)
+        if hasattr(self, "_planner_config"):
+            self.planner.config = self._planner_config  # an encoder's period floor lasts one episode
         if hasattr(self, "estimator"):
             self.estimator.reset()
             self.inertia_estimator.reset()
@@ -491,6 +496,10 @@ class SteeringExpert(Controller):
 
     def compute_torque(self, state: FloatArray, target: FloatArray) -> float:
         state = self.front_end.observe(state)
+        if self.front_end.in_use == "encoder" and self.planner.config.min_period < self.period:
+            # Differenced encoder speeds need long cycles to average over: with an encoder the time
+            # objective's period floor rises to ``period`` (4096 counts: 63 % success at the 0.1 s floor).
+            self.planner.config = dataclasses.replace(self.planner.config, min_period=self.period)
         self._recording = False
         self._step_work = 0.0
         try:
