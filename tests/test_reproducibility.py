@@ -3,22 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import sys
-from pathlib import Path
-
-import pytest
-
-BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
-
-
-@pytest.fixture(scope="module")
-def robustness():
-    sys.path.insert(0, str(BENCHMARKS))  # the script imports its sibling ``common``
-    try:
-        import robustness as module
-    finally:
-        sys.path.remove(str(BENCHMARKS))
-    return module
 
 
 def small_run(robustness) -> list[dict]:

@@ -2,24 +2,9 @@
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import pytest
 
 from underactuated2r.envs.perturbations import ActionDelay, EncoderQuantization
-
-BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
-
-
-@pytest.fixture(scope="module")
-def robustness():
-    sys.path.insert(0, str(BENCHMARKS))  # the script imports its sibling ``common``
-    try:
-        import robustness as module
-    finally:
-        sys.path.remove(str(BENCHMARKS))
-    return module
 
 
 def category(robustness, name: str):
