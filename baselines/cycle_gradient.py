@@ -58,13 +58,15 @@ import yaml
 from stable_baselines3 import PPO
 
 from underactuated2r.envs.cycle import Underactuated2RCycleEnv
-from underactuated2r.evaluation.features import SteeringFeatures
+from underactuated2r.evaluation.features import LoopFeatures, SteeringFeatures
 from underactuated2r.model._kernels import _A, _B, _B1, _B2, _C2, _D, _VC
 from underactuated2r.tasks import EVALUATION_SEED, TaskDistribution, random_suite
 
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = ROOT / "baselines" / "models"
 ENV_KWARGS: dict[str, Any] = {"period": 1.0, "n_basis": 8, "coefficient_scale": 1500.0, "joint1_to_target": True}
+#: The loop formulation (``baselines/loop_steering.py``): joint 1 landed exactly, a period with torque headroom.
+LOOP_ENV_KWARGS: dict[str, Any] = {**ENV_KWARGS, "period": 1.25, "joint1_corrections": 3}
 DEV_SUITE_SEED = 1000
 #: Seeds of the training-task generators: ``TASK_SEED_BASE + 100 * seed + refresh % 100``, in [3000, 6000).
 TASK_SEED_BASE = 3000
@@ -95,6 +97,7 @@ class Hyperparameters:
     torque_weight: float = 10.0
     action_weight: float = 10.0
     grad_clip: float = 1.0
+    formulation: str = "steering"
     dev_tasks: int = 200
     evaluate_every: int = 500
     checkpoint_every: int = 250
@@ -110,6 +113,23 @@ class Hyperparameters:
 WITH_EXPERT_LABELS: dict[str, Any] = {
     "label_tasks": 6000, "bc_iterations": 3000, "anchor_weight": 1.0, "min_error_scale": 0.003, "iterations": 4000,
 }  # fmt: skip
+#: The ``--loop`` variant (``baselines/loop_labels.py``): labels on one branch of full-size loops, joint 1 landed exactly.
+LOOP_VARIANT: dict[str, Any] = {
+    "formulation": "loop", "label_tasks": 4000, "bc_iterations": 3000, "anchor_weight": 1.0, "anchor_iterations": 1000,
+    "min_error_scale": 0.003, "iterations": 1500,
+}  # fmt: skip
+
+
+def env_kwargs_for(hp: Hyperparameters) -> dict[str, Any]:
+    """The cycle env of a formulation: ``ENV_KWARGS`` ("steering") or ``LOOP_ENV_KWARGS`` ("loop")."""
+    if hp.formulation not in ("steering", "loop"):
+        raise ValueError(f"formulation must be 'steering' or 'loop', got {hp.formulation!r}")
+    return dict(LOOP_ENV_KWARGS if hp.formulation == "loop" else ENV_KWARGS)
+
+
+def cycles_per_episode(cycle: TorchCycle) -> int:
+    """The whole cycles in the standard env's 10 s episode (``CYCLES_PER_EPISODE`` at the default 1 s period)."""
+    return max(1, int(CYCLES_PER_EPISODE * 1.0 / cycle.period + 1e-9))
 
 
 class TorchCycle:
@@ -128,6 +148,7 @@ class TorchCycle:
         self.samples = torch.tensor(samples)
         self.null_space = torch.tensor(executor.null_space)
         self.joint1_inverse = torch.tensor(executor.joint1_inverse)
+        self.corrections = executor.joint1_corrections
 
     def _terms(self, x: torch.Tensor) -> tuple[torch.Tensor, ...]:
         p = self.p
@@ -166,6 +187,18 @@ class TorchCycle:
         change = torch.stack([-x[:, 2], error1 - self.period * x[:, 2]], dim=1)
         return change @ self.joint1_inverse.T + (action * self.scale) @ self.null_space.T
 
+    @torch.no_grad()
+    def joint1_landing(self, x: torch.Tensor, target: torch.Tensor, a: torch.Tensor, substeps: int) -> torch.Tensor:
+        """The coefficients after the executor's ``joint1_corrections`` (a constant offset for the gradient)."""
+        for _ in range(self.corrections):
+            u, end = a @ self.samples.T, x
+            for k in range(self.n):
+                end = self.step(end, self.torque(end, u[:, k]), substeps)
+            miss = torch.stack([-end[:, 2], wrap(target[:, 0] - end[:, 0])], dim=1)
+            ok = torch.isfinite(miss).all(dim=1, keepdim=True)
+            a = torch.where(ok, a + miss @ self.joint1_inverse.T, a)
+        return a
+
     def run(
         self, x: torch.Tensor, target: torch.Tensor, action: torch.Tensor, substeps: int, exact: bool = False
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -175,7 +208,10 @@ class TorchCycle:
         applies them clipped, as the env does; otherwise (for gradients) one rollout
         computes each torque at the current state and clips it.
         """
-        u = self.coefficients(x, target, action.clamp(-1.0, 1.0)) @ self.samples.T  # (B, n)
+        a = self.coefficients(x, target, action.clamp(-1.0, 1.0))
+        if self.corrections:
+            a = a + (self.joint1_landing(x, target, a.detach(), substeps) - a.detach())
+        u = a @ self.samples.T  # (B, n)
         limit = self.torque_limit
         planned, states = [], [x]
         nominal = x
@@ -217,9 +253,9 @@ def wrap(angle: torch.Tensor) -> torch.Tensor:
 
 
 def make_policy(seed: int, hp: Hyperparameters) -> tuple[PPO, Underactuated2RCycleEnv]:
-    env = Underactuated2RCycleEnv(**ENV_KWARGS)
+    env = Underactuated2RCycleEnv(**env_kwargs_for(hp))
     policy_kwargs = {
-        "features_extractor_class": SteeringFeatures,
+        "features_extractor_class": LoopFeatures if hp.formulation == "loop" else SteeringFeatures,
         "net_arch": {"pi": list(hp.net_arch), "vf": [64, 64]},
         "activation_fn": torch.nn.Tanh,
         "log_std_init": -4.0,
@@ -295,6 +331,31 @@ def expert_labels(n: int, seed: int, min_scale: float, path: Path, workers: int 
         return {k: torch.tensor(data[k][keep], dtype=torch.float64) for k in ("x", "target", "labels")}
 
 
+def loop_labels(cycle: TorchCycle, n: int, seed: int, min_scale: float, path: Path) -> dict[str, torch.Tensor]:
+    """Branch-consistent labels (``baselines/loop_labels.py``) at ``n`` rest tasks, cached in ``path``.
+
+    The loop family is the same for every seed and is cached beside the seed folders.
+    """
+    import loop_labels as ll
+
+    if not path.is_file():
+        family_path = path.parent.parent / "loop_family.pt"
+        if family_path.is_file():
+            saved = torch.load(family_path)
+            family = ll.LoopFamily(saved["grid"], saved["loops"])
+        else:
+            family = ll.loop_family(cycle, verbose=True)
+            family_path.parent.mkdir(parents=True, exist_ok=True)
+            torch.save({"grid": family.grid, "loops": family.loops}, family_path)
+        x, target = tasks_tensor(n, LABEL_SEED_BASE + 100 * seed, min_scale)
+        v, valid = ll.continuation_labels(cycle, family, x, target)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        np.savez_compressed(path, x=x.numpy(), target=target.numpy(), actions=v.numpy(), valid=valid.numpy())
+    with np.load(path) as data:
+        keep = data["valid"]
+        return {k: torch.tensor(data[k][keep], dtype=torch.float64) for k in ("x", "target", "actions")}
+
+
 def label_actions(cycle: TorchCycle, data: dict[str, torch.Tensor]) -> torch.Tensor:
     """The labels as actions of the ``joint1_to_target`` parameterisation: their part in the null space."""
     a1 = cycle.coefficients(
@@ -304,10 +365,10 @@ def label_actions(cycle: TorchCycle, data: dict[str, torch.Tensor]) -> torch.Ten
 
 
 def episode(model: PPO, cycle: TorchCycle, x: torch.Tensor, target: torch.Tensor, substeps: int) -> dict[str, Any]:
-    """Run ``CYCLES_PER_EPISODE`` exact cycles: the cycle-start states and the final state."""
+    """Run the cycles of a 10 s episode exactly: the cycle-start states and the final state."""
     starts, peak = [], torch.zeros(x.shape[0], dtype=torch.float64)
     with torch.no_grad():
-        for _ in range(CYCLES_PER_EPISODE):
+        for _ in range(cycles_per_episode(cycle)):
             starts.append(x)
             action = deterministic_action(model, cycle.observation(x, target))
             x, torques, _ = cycle.run(x, target, action, substeps, exact=True)
@@ -379,7 +440,9 @@ def train(seed: int, output: Path, hp: Hyperparameters, command: str) -> dict[st
         print(f"resumed at iteration {state['iteration']}", flush=True)
     wall0, cpu0 = time.perf_counter() - state["wall"], time.process_time() - state["cpu"]
     children = resource.getrusage(resource.RUSAGE_CHILDREN)
-    if hp.label_tasks > 0:
+    if hp.label_tasks > 0 and hp.formulation == "loop":
+        labels = loop_labels(cycle, hp.label_tasks, seed, hp.min_error_scale, output / "labels.npz")
+    elif hp.label_tasks > 0:
         labels = expert_labels(hp.label_tasks, seed, hp.min_error_scale, output / "labels.npz")
     else:
         labels = {k: torch.zeros(0, n, dtype=torch.float64) for k, n in (("x", 4), ("target", 2), ("labels", 8))}
@@ -387,7 +450,7 @@ def train(seed: int, output: Path, hp: Hyperparameters, command: str) -> dict[st
     if "label_cpu" not in state:  # the labelling processes' CPU time, counted once
         state["label_cpu"] = (after.ru_utime + after.ru_stime) - (children.ru_utime + children.ru_stime)
     label_x, label_target = labels["x"], labels["target"]
-    label_v = label_actions(cycle, labels)
+    label_v = labels["actions"] if "actions" in labels else label_actions(cycle, labels)
     state["labels"] = int(label_x.shape[0])
     if state["labels"] == 0 and (hp.bc_iterations > 0 or hp.anchor_weight > 0):
         raise ValueError("bc_iterations and anchor_weight need label_tasks > 0")
@@ -413,7 +476,7 @@ def train(seed: int, output: Path, hp: Hyperparameters, command: str) -> dict[st
             x0, t0 = tasks_tensor(hp.refresh_tasks, task_seed, hp.min_error_scale)
             visited = episode(model, cycle, x0, t0, hp.train_substeps)
             new_x = visited["starts"].reshape(-1, 4)
-            new_t = t0[:, None].expand(-1, CYCLES_PER_EPISODE, -1).reshape(-1, 2)
+            new_t = t0[:, None].expand(-1, visited["starts"].shape[1], -1).reshape(-1, 2)
             state["cycles"] += new_x.shape[0]
             keep = hp.pool - new_x.shape[0]
             order = torch.randperm(pool_x.shape[0], generator=generator)[:keep]
@@ -472,10 +535,13 @@ def train(seed: int, output: Path, hp: Hyperparameters, command: str) -> dict[st
         "algo": "ppo",
         "level": "cycle",
         "env_id": "Underactuated2RCycle-v0",
-        "env_kwargs": dict(ENV_KWARGS),
+        "env_kwargs": env_kwargs_for(hp),
         "seed": seed,
         "method": (
-            "behaviour cloning on expert labels, then analytic policy gradient through a differentiable"
+            "behaviour cloning on branch-consistent loop labels (continuation), then analytic policy gradient"
+            " through a differentiable rollout of the cycle on on-policy states, anchored to the labels at first"
+            if hp.bc_iterations and hp.formulation == "loop"
+            else "behaviour cloning on expert labels, then analytic policy gradient through a differentiable"
             " rollout of the cycle on on-policy states, anchored to the labels at first"
             if hp.bc_iterations
             else "analytic policy gradient through a differentiable rollout of the cycle, on-policy states"
@@ -515,6 +581,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--output-root", type=Path, default=None, help="folder of the seed<k>/ folders")
     parser.add_argument("--iterations", type=int, default=None)
     parser.add_argument("--bc", action="store_true", help="behaviour cloning on expert labels first, then anchored APG")
+    parser.add_argument("--loop", action="store_true", help="the loop formulation: labels by continuation from loops")
     parser.add_argument("--threads", type=int, default=1, help="torch threads per seed")
     args = parser.parse_args(argv)
     if args.jobs < 1:
@@ -526,9 +593,16 @@ def main(argv: list[str] | None = None) -> int:
             if not args.quick
             else replace(hp, label_tasks=8, bc_iterations=5, anchor_weight=1.0)
         )
+    if args.loop:
+        hp = (
+            replace(hp, **LOOP_VARIANT)
+            if not args.quick
+            else replace(hp, formulation="loop", label_tasks=8, bc_iterations=5, anchor_weight=1.0)
+        )
     if args.iterations is not None:
         hp.iterations = args.iterations
-    root = args.output_root or (Path("/tmp/apg_quick") if args.quick else MODELS / "apg_cycle")
+    default_root = MODELS / ("loop_cycle" if args.loop else "apg_cycle")
+    root = args.output_root or (Path("/tmp/apg_quick") if args.quick else default_root)
     command = ("python baselines/cycle_gradient.py " + " ".join(sys.argv[1:] if argv is None else argv)).strip()
     jobs = [(seed, root / f"seed{seed}", hp, command, args.threads) for seed in args.seeds]
     if args.jobs == 1:

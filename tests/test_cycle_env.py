@@ -190,6 +190,10 @@ def test_the_reward_is_minus_the_cycle_end_error_and_speed_plus_the_bonus() -> N
         ({"wheel": 1.0}, "wheel"),
         ({"joint1_to_target": "yes"}, "joint1_to_target"),
         ({"joint1_to_target": True, "n_basis": 2}, "n_basis"),
+        ({"joint1_to_target": True, "joint1_corrections": -1}, "joint1_corrections"),
+        ({"joint1_to_target": True, "joint1_corrections": 1.5}, "joint1_corrections"),
+        ({"joint1_to_target": True, "joint1_corrections": 11}, "joint1_corrections"),
+        ({"joint1_corrections": 2}, "joint1_corrections"),
     ],
 )
 def test_bad_arguments_name_the_field(kwargs: dict[str, Any], field: str) -> None:
@@ -230,6 +234,30 @@ def test_joint1_to_target_brings_joint_1_to_rest_at_its_target_whatever_the_acti
     plain = Underactuated2RCycleEnv()
     plain.reset(seed=0, options={"initial_state": [0.0, 1.1, 0.0, 0.0], "target": [0.5, 0.8]})
     assert abs(plain.step(np.zeros(8, dtype=np.float32))[4]["error"][0] - 0.5) < 1e-9
+
+
+def test_joint1_corrections_land_joint_1_on_its_target_after_a_full_size_maneuver() -> None:
+    # A maneuver of the size that steers the passive joint near the target (peak torque about
+    # 1 N m): the plain landing map misses by the zero-order hold's drift, the corrected one
+    # lands to the rollout's precision, and the plant's trajectory is the corrected plan's.
+    rng = np.random.default_rng(5)
+    start, target = [0.3, 0.7, 0.0, 0.0], [0.4, 0.8]
+    worst_plain, worst_corrected = 0.0, 0.0
+    for _ in range(3):
+        v = rng.normal(size=6)
+        action = (0.3 * v / np.linalg.norm(v)).astype(np.float32)
+        misses = {}
+        for corrections in (0, 3):
+            env = Underactuated2RCycleEnv(period=1.25, joint1_to_target=True, joint1_corrections=corrections)
+            obs, _ = env.reset(seed=0, options={"initial_state": start, "target": target})
+            _, _, _, _, info = env.step(action)
+            assert info["clipped_steps"] == 0
+            misses[corrections] = max(abs(info["error"][0]), abs(info["state"][2]))
+            command = env.executor.command(obs, action)
+            np.testing.assert_allclose(command.states[-1], info["state"], atol=1e-5)
+        worst_plain, worst_corrected = max(worst_plain, misses[0]), max(worst_corrected, misses[3])
+    assert worst_plain > 1e-2
+    assert worst_corrected < 1e-5
 
 
 def test_joint1_to_target_spans_exactly_the_polynomials_that_leave_joint_1_alone() -> None:

@@ -174,3 +174,47 @@ def test_a_seed_whose_task_generators_could_reach_the_evaluation_seeds_is_refuse
     with pytest.raises(ValueError, match="seed"):
         cg.train(cg.MAX_SEEDS, tmp_path, cg.Hyperparameters.quick(), "test")
     assert not any(tmp_path.iterdir())
+
+
+def test_the_torch_cycle_lands_joint_1_like_the_env_with_corrections() -> None:
+    import cycle_gradient
+    import torch
+
+    from underactuated2r.envs.cycle import Underactuated2RCycleEnv
+    from underactuated2r.envs.underactuated2r import decode_observation
+
+    env = Underactuated2RCycleEnv(**cycle_gradient.LOOP_ENV_KWARGS)
+    cycle = cycle_gradient.TorchCycle(env)
+    rng = np.random.default_rng(2)
+    for _ in range(3):
+        v = rng.normal(size=6)
+        action = (0.3 * v / np.linalg.norm(v)).astype(np.float32)
+        obs, _ = env.reset(seed=0, options={"initial_state": [0.3, 0.7, 0.0, 0.0], "target": [0.4, 0.8]})
+        command = env.executor.command(obs, action)
+        state, target = decode_observation(obs, env.plant.speed_scale)
+        as_t = [torch.tensor(np.asarray(a, dtype=np.float64))[None] for a in (state, target, action)]
+        end, planned, _ = cycle.run(*as_t, substeps=8, exact=True)
+        np.testing.assert_allclose(end[0].numpy(), command.states[-1], rtol=0, atol=1e-9)
+        np.testing.assert_allclose(planned[0].numpy(), command.torques, rtol=0, atol=1e-7)
+
+
+def test_loop_features_ignore_theta1_and_are_linear_in_the_error() -> None:
+    import torch
+    from gymnasium import spaces
+
+    from underactuated2r.envs.cycle import Underactuated2RCycleEnv
+    from underactuated2r.evaluation.features import LoopFeatures, loop_features
+
+    env = Underactuated2RCycleEnv(joint1_to_target=True)
+    rows = []
+    for theta1, e1 in ((0.0, 1e-4), (2.0, 1e-4), (2.0, -1e-4), (-3.0, 2e-4)):
+        obs, _ = env.reset(seed=0, options={"initial_state": [theta1, 0.7, 0.0, 0.0], "target": [theta1 + e1, 0.7]})
+        rows.append(loop_features(torch.tensor(obs[None]), gain=10.0)[0].double().numpy())
+    np.testing.assert_allclose(rows[0], rows[1], atol=1e-6)  # theta1 does not enter
+    np.testing.assert_allclose(rows[2][2], -rows[1][2], atol=1e-6)  # the error's sign carries through zero
+    np.testing.assert_allclose(rows[3][2], 2 * rows[1][2], rtol=1e-3)
+    np.testing.assert_allclose(rows[1][2], 10.0 * 1e-4, rtol=1e-3)
+    with pytest.raises(ValueError, match="gain"):
+        LoopFeatures(env.observation_space, gain=0.0)
+    with pytest.raises(ValueError, match="observation_space"):
+        LoopFeatures(spaces.Box(-1, 1, (3,)))

@@ -37,7 +37,9 @@ FloatArray = NDArray[np.float64]
 #: Normalised coefficient at ``|action| = 1``; see "Action Space" in ``Underactuated2RCycleEnv``.
 DEFAULT_COEFFICIENT_SCALE = 1500.0
 #: The constructor arguments of the cycle env that its plant, ``Underactuated2R-v0``, does not take.
-CYCLE_ARGUMENTS = ("period", "n_basis", "coefficient_scale", "end_speed_weight", "joint1_to_target")
+CYCLE_ARGUMENTS = (
+    "period", "n_basis", "coefficient_scale", "end_speed_weight", "joint1_to_target", "joint1_corrections",
+)  # fmt: skip
 
 
 def split_cycle_kwargs(kwargs: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
@@ -105,6 +107,9 @@ class CycleExecutor:
             polynomials that leave joint 1's end state unchanged, and the executor adds
             the least-norm coefficients that bring joint 1 to its target at rest (see
             "Action Space" of ``Underactuated2RCycleEnv``).
+        joint1_corrections: with ``joint1_to_target``, how many times the nominal plan is
+            rolled out again after adding the joint-1 coefficients that cancel its
+            simulated joint-1 miss (0 to 10; see "Execution" of ``Underactuated2RCycleEnv``).
     """
 
     def __init__(
@@ -118,6 +123,7 @@ class CycleExecutor:
         n_basis: int,
         coefficient_scale: float,
         joint1_to_target: bool = False,
+        joint1_corrections: int = 0,
     ) -> None:
         self.params = params
         self.dt, self.substeps = float(dt), int(substeps)
@@ -149,6 +155,9 @@ class CycleExecutor:
         self.null_space = rows[2:].T.copy()
         self.joint1_inverse = np.linalg.pinv(self.joint1_map)
         self.action_dim = self.n_basis - 2 if self.joint1_to_target else self.n_basis
+        self.joint1_corrections = integer("joint1_corrections", joint1_corrections, low=0, high=10)
+        if self.joint1_corrections and not self.joint1_to_target:
+            raise ValueError("joint1_corrections needs joint1_to_target=True")
 
     def coefficients(
         self, action: Any, state: ArrayLike | None = None, target: ArrayLike | None = None
@@ -181,6 +190,15 @@ class CycleExecutor:
         states, torques = rollout_acceleration_polynomial_zoh(
             self.params, state, a @ self._basis, self.period, self.dt, self.substeps
         )
+        for _ in range(self.joint1_corrections):
+            end = states[-1]
+            if not np.all(np.isfinite(end)):
+                break
+            miss = np.array([-end[2], wrap_angle(float(np.asarray(target)[0]) - end[0])])
+            a = a + self.joint1_inverse @ miss
+            states, torques = rollout_acceleration_polynomial_zoh(
+                self.params, state, a @ self._basis, self.period, self.dt, self.substeps
+            )
         valid = np.isfinite(torques)
         normalised = np.where(valid, torques, 0.0) / self.torque_limit
         actions = np.clip(normalised, -1.0, 1.0).astype(np.float32).reshape(-1, 1)
@@ -239,7 +257,17 @@ class Underactuated2RCycleEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]])
     float32 action; there is no feedback inside a cycle. Where the nominal rollout itself
     diverges (prescribed motions far outside the torque budget, e.g. large actions at a
     short period) its torques are not finite: those steps apply zero torque and count
-    as clipped, and ``peak_torque`` is inf. ``CycleExecutor`` is this code,
+    as clipped, and ``peak_torque`` is inf.
+
+    The computed torque is held over each control step, so joint 1's realised
+    acceleration drifts from ``u`` within the step; with ``joint1_to_target`` the landing
+    map ``a_1`` ignores that drift. For the full-size maneuvers that steer the passive
+    joint near the target (peak torques of 1 to 5 N m) joint 1 then misses its target by
+    1e-2 to 7e-2 rad, more than the success tolerance. With ``joint1_corrections=k`` the
+    executor rolls the nominal plan out ``k`` more times, each time adding
+    ``joint1_inverse @ (-dtheta1(T), e1(T))``, the joint-1 coefficients that cancel the
+    simulated miss: a fixed number of forward simulations of the policy's own plan, no
+    search. Three corrections land joint 1 within about 1e-4 rad. ``CycleExecutor`` is this code,
     and ``CyclePolicy`` runs it on ``Underactuated2R-v0`` so that the trajectories of the
     two envs are identical.
 
@@ -290,7 +318,8 @@ class Underactuated2RCycleEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]])
     * ``n_basis`` (8): number of coefficients ``K``, 1 to 16;
     * ``coefficient_scale`` (1500): normalised coefficient at ``|action| = 1``;
     * ``end_speed_weight`` (``pos_tol / vel_tol``, s): reward weight of the end speeds;
-    * ``joint1_to_target`` (False): the action parameterisation above.
+    * ``joint1_to_target`` (False): the action parameterisation above;
+    * ``joint1_corrections`` (0): joint-1 landing corrections, see "Execution".
 
     ## Period handling
 
@@ -318,13 +347,14 @@ class Underactuated2RCycleEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]])
         coefficient_scale: float = DEFAULT_COEFFICIENT_SCALE,
         end_speed_weight: float | None = None,
         joint1_to_target: bool = False,
+        joint1_corrections: int = 0,
         **plant_kwargs: Any,
     ) -> None:
         self.plant = Underactuated2REnv(render_mode, **plant_kwargs)
         self.render_mode = render_mode
         self.executor = CycleExecutor(
             self.plant.params, self.plant.dt, self.plant.substeps, self.plant.torque_limit,
-            self.plant.speed_scale, period, n_basis, coefficient_scale, joint1_to_target,
+            self.plant.speed_scale, period, n_basis, coefficient_scale, joint1_to_target, joint1_corrections,
         )  # fmt: skip
         if end_speed_weight is None:
             self.end_speed_weight = self.plant.pos_tol / self.plant.vel_tol

@@ -1,0 +1,332 @@
+"""Learned loop steering: a cycle-level SB3 policy shaped as a loop plus a gain, fitted locally, then trained through the cycle.
+
+    python baselines/loop_steering.py --seeds 0 1 2 3 4     # baselines/models/loop_cycle/seed<k>
+    python baselines/loop_steering.py --quick               # smoke sizes, into a scratch folder
+
+The env is ``Underactuated2RCycle-v0`` with ``LOOP_ENV_KWARGS`` (``joint1_to_target=True``,
+three joint-1 landing corrections, a 1.25 s period). The policy is
+``underactuated2r.evaluation.loop_policy.LoopSteeringPolicy``: ``v = L(theta2) + G(theta2)
+@ eps + R(features)``.
+
+1. **Loops and gains.** At target angles drawn from the task distribution, the loop of the
+   family of ``baselines/loop_labels.py`` (polished at that angle) and the least-norm first-order
+   change of the loop that cancels a start error ``eps``: ``G = -pinv(J_v) J_eps``, with
+   ``J_v`` and ``J_eps`` the forward-difference Jacobians of the passive joint's end state.
+2. **Local fit.** ``L`` and ``G`` are regressed on them. ``R`` stays zero: with the local part
+   alone, iterating cycles converges quadratically from small errors.
+3. **Through the cycle.** The analytic policy gradient of ``baselines/cycle_gradient.py``
+   (the same log-distance loss, torque and box penalties, on-policy states) then trains ``R``
+   for the large errors; ``L`` and ``G`` go on learning ten times slower, which sharpens them
+   where it matters: the loop only needs to end at rest, not to be one particular loop.
+
+Training tasks use generator seeds below 10 000; the learning curve uses
+``random_suite(200, seed=1000)``. Each seed checkpoints and resumes. The folder holds
+``model.zip``, ``config.yml`` (``level: cycle``) and ``evaluations.csv``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import sys
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import cycle_gradient as cg
+import loop_labels as ll
+import numpy as np
+import torch
+import yaml
+from stable_baselines3 import PPO
+
+from underactuated2r.envs.cycle import Underactuated2RCycleEnv
+from underactuated2r.evaluation.loop_policy import LoopSteeringPolicy
+from underactuated2r.tasks import TaskDistribution, random_suite
+
+ROOT = Path(__file__).resolve().parents[1]
+MODELS = ROOT / "baselines" / "models"
+#: Seeds of the local-data generators: ``LOCAL_SEED_BASE + seed``.
+LOCAL_SEED_BASE = 9000
+
+
+@dataclass
+class Hyperparameters:
+    local_targets: int = 4000
+    fit_iterations: int = 6000
+    fit_batch: int = 512
+    fit_learning_rate: float = 3e-3
+    fit_final_learning_rate: float = 1e-5
+    iterations: int = 1500
+    learning_rate: float = 3e-4
+    final_learning_rate: float = 2e-5
+    #: ``L`` and ``G`` go on learning through the cycle, this much slower than ``R``.
+    local_learning_rate_ratio: float = 0.1
+    batch: int = 256
+    pool: int = 30000
+    refresh_every: int = 100
+    refresh_tasks: int = 512
+    min_error_scale: float = 0.01
+    floor: float = 1e-4
+    torque_margin: float = 0.9
+    torque_weight: float = 10.0
+    action_weight: float = 10.0
+    grad_clip: float = 1.0
+    dev_tasks: int = 200
+    evaluate_every: int = 250
+    checkpoint_every: int = 250
+
+    @classmethod
+    def quick(cls) -> Hyperparameters:
+        return cls(local_targets=16, fit_iterations=20, iterations=4, pool=200, refresh_every=2, refresh_tasks=8,
+                   dev_tasks=4, evaluate_every=2, checkpoint_every=2)  # fmt: skip
+
+
+def family_for(cycle: cg.TorchCycle, root: Path) -> ll.LoopFamily:
+    """The loop family, cached in ``root/loop_family.pt`` (the same for every seed)."""
+    path = root / "loop_family.pt"
+    if path.is_file():
+        saved = torch.load(path)
+        return ll.LoopFamily(saved["grid"], saved["loops"])
+    family = ll.loop_family(cycle, verbose=True)
+    root.mkdir(parents=True, exist_ok=True)
+    torch.save({"grid": family.grid, "loops": family.loops}, path)
+    return family
+
+
+@torch.no_grad()
+def local_data(cycle: cg.TorchCycle, family: ll.LoopFamily, n: int, seed: int) -> dict[str, torch.Tensor]:
+    """Loops and their gains at ``n`` target angles of the task distribution (valid ones only)."""
+    rng = np.random.default_rng(LOCAL_SEED_BASE + seed)
+    distribution = TaskDistribution()
+    theta2 = torch.tensor([distribution.sample_target(rng)[1] for _ in range(n)], dtype=torch.float64)
+    loop, residual = family.at(cycle, theta2, iterations=10)
+    x, target = ll._rest_at(theta2)
+    h, w = 1e-6, cycle.end_speed_weight
+    k = loop.shape[1]
+    # the passive end state's Jacobians: columns of the action, then of eps = (e1, e2, w dq1, w dq2)
+    probes_v = loop[:, None] + h * torch.eye(k, dtype=loop.dtype)
+    shifts = torch.zeros(4, 4, dtype=loop.dtype)
+    shifts[0, 0], shifts[1, 1], shifts[2, 2], shifts[3, 3] = -h, -h, h / w, h / w  # e = target - x
+    probes_x = x[:, None] + shifts
+    flat_x = torch.cat([x[:, None], x[:, None].expand(-1, k, -1), probes_x], dim=1).reshape(-1, 4)
+    flat_v = torch.cat([loop[:, None], probes_v, loop[:, None].expand(-1, 4, -1)], dim=1).reshape(-1, k)
+    flat_t = target.repeat_interleave(1 + k + 4, 0)
+    r = ll.passive_residual(cycle, flat_x, flat_t, flat_v).reshape(n, 1 + k + 4, 2)
+    jacobian_v = ((r[:, 1 : 1 + k] - r[:, :1]) / h).transpose(1, 2)  # (n, 2, k)
+    jacobian_eps = ((r[:, 1 + k :] - r[:, :1]) / h).transpose(1, 2)  # (n, 2, 4)
+    gain = -torch.linalg.pinv(jacobian_v) @ jacobian_eps  # (n, k, 4)
+    singular = torch.linalg.svdvals(jacobian_v)[:, -1]
+    valid = (residual < 1e-7) & (loop.abs() <= 1.0).all(dim=1) & (singular > 1e-2)
+    return {"theta2": theta2[valid], "loop": loop[valid], "gain": gain[valid], "valid": valid}
+
+
+def make_model(seed: int) -> tuple[PPO, Underactuated2RCycleEnv]:
+    env = Underactuated2RCycleEnv(**cg.LOOP_ENV_KWARGS)
+    kwargs = {"actor_kwargs": {"speed_scale": env.plant.speed_scale, "speed_weight": env.end_speed_weight},
+              "log_std_init": -4.0}  # fmt: skip
+    return PPO(LoopSteeringPolicy, env, policy_kwargs=kwargs, seed=seed, device="cpu"), env
+
+
+def fit_local(model: PPO, data: dict[str, torch.Tensor], hp: Hyperparameters, seed: int) -> dict[str, float]:
+    """Regress ``L`` and ``G`` on the loops and gains: RMS errors of both on all the data after fitting."""
+    actor = model.policy.mlp_extractor
+    parameters = list(actor.loop.parameters()) + list(actor.gain.parameters())
+    optimizer = torch.optim.Adam(parameters, lr=hp.fit_learning_rate)
+    theta2 = data["theta2"].float()
+    loop, gain = data["loop"].float(), data["gain"].float()
+    gain_scale = gain.reshape(len(theta2), -1).std(dim=0).clamp(min=1e-3).reshape(gain.shape[1:])
+    generator = torch.Generator().manual_seed(seed)
+    for it in range(hp.fit_iterations):
+        fraction = it / max(1, hp.fit_iterations - 1)
+        lr = hp.fit_learning_rate * (hp.fit_final_learning_rate / hp.fit_learning_rate) ** fraction
+        for group in optimizer.param_groups:
+            group["lr"] = lr
+        index = torch.randint(0, len(theta2), (hp.fit_batch,), generator=generator)
+        predicted_loop, predicted_gain = actor.loop_and_gain(theta2[index])
+        loss = ((predicted_loop - loop[index]) ** 2).sum(dim=1).mean() + 1e-2 * (
+            ((predicted_gain - gain[index]) / gain_scale) ** 2
+        ).mean()
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+    with torch.no_grad():
+        predicted_loop, predicted_gain = actor.loop_and_gain(theta2)
+        loop_error = (predicted_loop - loop).norm(dim=1)
+        loop_rms, loop_median = float(loop_error.pow(2).mean().sqrt()), float(loop_error.median())
+        gain_rms = float((((predicted_gain - gain) / gain_scale) ** 2).mean().sqrt())
+    return {
+        "loop_rms": loop_rms,
+        "loop_median": loop_median,
+        "gain_relative_rms": gain_rms,
+        "local_points": len(theta2),
+    }
+
+
+def local_check(model: PPO, cycle: cg.TorchCycle, n: int = 200) -> dict[str, float]:
+    """Success at 0.01 rad of 10 s episodes from rest tasks with errors shrunk to 1 %, 3 % and 10 %."""
+    out = {}
+    for scale in (0.01, 0.03, 0.1):
+        x, target = cg.tasks_tensor(n, 7777)
+        x[:, :2] = target - scale * cg.wrap(target - x[:, :2])
+        final = cg.episode(model, cycle, x, target, substeps=8)["final"]
+        out[f"local_success_{scale:g}"] = float(cycle.success(final, target, 0.01, 0.05).double().mean())
+    return out
+
+
+def train(seed: int, output: Path, hp: Hyperparameters, command: str) -> dict[str, Any]:
+    finished = output / "config.yml"
+    if finished.is_file() and (output / "model.zip").is_file():
+        done = yaml.safe_load(finished.read_text())
+        if done.get("hyperparams") == asdict(hp):
+            print(f"seed {seed}: already trained in {output}", flush=True)
+            return done
+    torch.manual_seed(seed)
+    wall0, cpu0 = time.perf_counter(), time.process_time()
+    model, env = make_model(seed)
+    cycle = cg.TorchCycle(env)
+    checkpoint_path = output / "checkpoint.pt"
+    state: dict[str, Any] = {"iteration": 0, "curve": [], "cycles": 0, "refresh": 0, "wall": 0.0, "cpu": 0.0}
+    actor = model.policy.mlp_extractor
+    local_parameters = list(actor.loop.parameters()) + list(actor.gain.parameters())
+    parameters = list(actor.residual.parameters()) + local_parameters
+    optimizer = torch.optim.Adam([
+        {"params": list(actor.residual.parameters()), "ratio": 1.0},
+        {"params": local_parameters, "ratio": hp.local_learning_rate_ratio},
+    ], lr=hp.learning_rate)  # fmt: skip
+    generator = torch.Generator().manual_seed(seed)
+    pool_x, pool_target = cg.tasks_tensor(hp.pool, cg.TASK_SEED_BASE + 100 * seed, hp.min_error_scale)
+    if checkpoint_path.is_file():
+        saved = torch.load(checkpoint_path, weights_only=False)
+        model.policy.load_state_dict(saved["policy"])
+        optimizer.load_state_dict(saved["optimizer"])
+        pool_x, pool_target, state = saved["pool_x"], saved["pool_target"], saved["state"]
+        generator.set_state(saved["generator"])
+        wall0, cpu0 = time.perf_counter() - state["wall"], time.process_time() - state["cpu"]
+        print(f"seed {seed}: resumed at iteration {state['iteration']}", flush=True)
+    else:
+        family = family_for(cycle, output.parent)
+        data = local_data(cycle, family, hp.local_targets, seed)
+        state["fit"] = fit_local(model, data, hp, seed)
+        state["fit"].update(local_check(model, cycle, 50 if hp.fit_iterations < 100 else 200))
+        print(f"seed {seed}: local fit", state["fit"], flush=True)
+    suite = random_suite(hp.dev_tasks, cg.DEV_SUITE_SEED)
+    dev = (torch.tensor([t.initial_state for t in suite], dtype=torch.float64),
+           torch.tensor([t.target for t in suite], dtype=torch.float64))  # fmt: skip
+
+    def clock() -> tuple[float, float]:
+        return time.perf_counter() - wall0, time.process_time() - cpu0
+
+    def record(loss: float) -> None:
+        wall, cpu = clock()
+        row = {"iteration": state["iteration"], "env_steps": state["cycles"] * cycle.n, "train_loss": loss,
+               **cg.dev_metrics(model, cycle, dev), "wall_time_s": round(wall, 1), "cpu_time_s": round(cpu, 1)}  # fmt: skip
+        state["curve"].append(row)
+        print(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in row.items()), flush=True)
+
+    if not state["curve"]:
+        record(math.nan)
+    losses: list[float] = []
+    while state["iteration"] < hp.iterations:
+        it = state["iteration"]
+        if it > 0 and it % hp.refresh_every == 0:
+            state["refresh"] += 1
+            task_seed = cg.TASK_SEED_BASE + 100 * seed + state["refresh"] % 100
+            x0, t0 = cg.tasks_tensor(hp.refresh_tasks, task_seed, hp.min_error_scale)
+            visited = cg.episode(model, cycle, x0, t0, 1)
+            new_x = visited["starts"].reshape(-1, 4)
+            new_t = t0[:, None].expand(-1, visited["starts"].shape[1], -1).reshape(-1, 2)
+            state["cycles"] += new_x.shape[0]
+            order = torch.randperm(pool_x.shape[0], generator=generator)[: hp.pool - new_x.shape[0]]
+            pool_x, pool_target = torch.cat([pool_x[order], new_x]), torch.cat([pool_target[order], new_t])
+        lr = hp.learning_rate * (hp.final_learning_rate / hp.learning_rate) ** (it / max(1, hp.iterations - 1))
+        for group in optimizer.param_groups:
+            group["lr"] = lr * group["ratio"]
+        index = torch.randint(0, pool_x.shape[0], (hp.batch,), generator=generator)
+        x, target = pool_x[index], pool_target[index]
+        action = cg.deterministic_action(model, cycle.observation(x, target))
+        end, torques, _ = cycle.run(x, target, action, 1)
+        loss = (
+            torch.log(cycle.distance(end, target) + hp.floor).mean()
+            + hp.torque_weight * (torch.relu(torques.abs() / cycle.torque_limit - hp.torque_margin) ** 2).mean()
+            + hp.action_weight * (torch.relu(action.abs() - 1.0) ** 2).sum(dim=1).mean()
+        )
+        state["cycles"] += hp.batch
+        optimizer.zero_grad()
+        if torch.isfinite(loss):
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(parameters, hp.grad_clip)
+            optimizer.step()
+        losses.append(float(loss.detach()))
+        state["iteration"] = it + 1
+        if state["iteration"] % hp.evaluate_every == 0 or state["iteration"] == hp.iterations:
+            record(float(np.mean(losses[-hp.evaluate_every :])))
+        if state["iteration"] % hp.checkpoint_every == 0:
+            state["wall"], state["cpu"] = clock()
+            output.mkdir(parents=True, exist_ok=True)
+            torch.save({"policy": model.policy.state_dict(), "optimizer": optimizer.state_dict(), "pool_x": pool_x,
+                        "pool_target": pool_target, "state": state, "generator": generator.get_state()},
+                       checkpoint_path)  # fmt: skip
+    wall, cpu = clock()
+    output.mkdir(parents=True, exist_ok=True)
+    model.save(output / "model.zip")
+    with (output / "evaluations.csv").open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=list(state["curve"][-1]))
+        writer.writeheader()
+        writer.writerows(state["curve"])
+    config = {
+        "algo": "ppo",
+        "level": "cycle",
+        "env_id": "Underactuated2RCycle-v0",
+        "env_kwargs": dict(cg.LOOP_ENV_KWARGS),
+        "seed": seed,
+        "method": (
+            "loop steering: loop and gain networks of the target angle fitted to loops found by continuation,"
+            " then a residual network trained by analytic policy gradient through the cycle on on-policy states"
+        ),
+        "hyperparams": asdict(hp),
+        "local_fit": state.get("fit", {}),
+        "budget": {
+            "iterations": state["iteration"],
+            "simulated_cycles": state["cycles"],
+            "env_steps": state["cycles"] * cycle.n,
+            "wall_time_s": round(wall, 1),
+            "cpu_time_s": round(cpu, 1),
+        },
+        "final_dev": state["curve"][-1],
+        "command": command,
+        "git_commit": cg.git_commit(),
+    }
+    (output / "config.yml").write_text(yaml.safe_dump(config, sort_keys=False))
+    checkpoint_path.unlink(missing_ok=True)
+    return config
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0])
+    parser.add_argument(
+        "--quick", action="store_true", help="smoke sizes into --output-root (default a scratch folder)"
+    )
+    parser.add_argument("--output-root", type=Path, default=None)
+    parser.add_argument("--iterations", type=int, default=None)
+    args = parser.parse_args(argv)
+    torch.set_num_threads(1)
+    hp = Hyperparameters.quick() if args.quick else Hyperparameters()
+    if args.iterations is not None:
+        hp.iterations = args.iterations
+    for seed in args.seeds:
+        if not 0 <= seed < cg.MAX_SEEDS:
+            parser.error(f"seeds must lie in [0, {cg.MAX_SEEDS}), got {seed}")
+    root = args.output_root or (Path("/tmp/loop_quick") if args.quick else MODELS / "loop_cycle")
+    command = ("python baselines/loop_steering.py " + " ".join(sys.argv[1:] if argv is None else argv)).strip()
+    for seed in args.seeds:
+        config = train(seed, root / f"seed{seed}", hp, command)
+        print(f"seed {seed}:", yaml.safe_dump(config["final_dev"]), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,93 @@
+"""Branch-consistent labels of ``baselines/loop_labels.py``: loops end at rest, and continuation keeps one branch."""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import underactuated2r
+
+pytestmark = pytest.mark.skipif(
+    importlib.util.find_spec("stable_baselines3") is None, reason='torch and SB3 are the "rl" extra'
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "baselines"))
+THETA2 = 0.785
+
+
+@pytest.fixture(scope="module")
+def setup():
+    import cycle_gradient as cg
+    import loop_labels as ll
+    import torch
+
+    from underactuated2r.envs.cycle import Underactuated2RCycleEnv
+
+    torch.set_num_threads(1)
+    cycle = cg.TorchCycle(Underactuated2RCycleEnv(**cg.LOOP_ENV_KWARGS))
+    seed = ll._expert_seed(cycle, THETA2)
+    family = ll.LoopFamily(torch.tensor([THETA2], dtype=torch.float64), seed[None])
+    return cg, ll, cycle, family
+
+
+def cycle_end(action: np.ndarray, start: list[float], target: list[float]) -> np.ndarray:
+    """The cycle-end (e1, e2, dtheta1, dtheta2) of ``Underactuated2RCycle-v0`` under ``action``: the env, not torch."""
+    import cycle_gradient as cg
+
+    env = gym.make(underactuated2r.CYCLE_ENV_ID, **cg.LOOP_ENV_KWARGS)
+    env.reset(seed=0, options={"initial_state": start, "target": target})
+    _, _, _, _, info = env.step(np.asarray(action, dtype=np.float32))
+    env.close()
+    assert info["clipped_steps"] == 0
+    return np.concatenate([info["error"], info["state"][2:]])
+
+
+def test_a_loop_is_a_full_size_maneuver_that_ends_at_rest_at_the_target(setup) -> None:
+    import torch
+
+    _cg, _ll, cycle, family = setup
+    v, residual = family.at(cycle, torch.tensor([THETA2], dtype=torch.float64))
+    assert float(residual[0]) < 1e-8
+    loop = v[0].numpy()
+    assert np.linalg.norm(loop) > 0.05
+    rest = [0.0, THETA2, 0.0, 0.0]
+    np.testing.assert_allclose(cycle_end(loop, rest, [0.0, THETA2]), 0.0, atol=2e-5)
+    # the same shape at a third of the size cannot end at rest: small maneuvers push the passive joint one way
+    small = cycle_end(loop / 3.0, rest, [0.0, THETA2])
+    assert abs(small[1]) > 1e-3 or abs(small[3]) > 1e-3
+
+
+def test_the_mirror_loop_ends_at_rest_at_the_mirrored_target(setup) -> None:
+    import torch
+
+    _cg, _ll, cycle, family = setup
+    v, _ = family.at(cycle, torch.tensor([THETA2, -THETA2], dtype=torch.float64), iterations=0)
+    np.testing.assert_allclose(v[1].numpy(), -v[0].numpy(), atol=0)
+    polished, _ = family.at(cycle, torch.tensor([THETA2, -THETA2], dtype=torch.float64))
+    np.testing.assert_allclose(cycle_end(polished[1].numpy(), [0.0, -THETA2, 0.0, 0.0], [0.0, -THETA2]), 0.0, atol=2e-5)
+    np.testing.assert_allclose(polished[1].numpy(), -polished[0].numpy(), atol=1e-5)
+
+
+def test_continuation_labels_end_at_the_target_and_stay_on_the_loops_branch(setup) -> None:
+    import torch
+
+    _cg, ll, cycle, family = setup
+    loop, _ = family.at(cycle, torch.tensor([THETA2], dtype=torch.float64))
+    errors = [(0.0, 3e-3), (0.0, -3e-3), (0.02, -0.04), (-0.05, 0.05)]
+    target = torch.tensor([[0.4, THETA2]] * len(errors), dtype=torch.float64)
+    x = torch.tensor([[0.4 - e1, THETA2 - e2, 0.0, 0.0] for e1, e2 in errors], dtype=torch.float64)
+    v, valid = ll.continuation_labels(cycle, family, x, target)
+    assert bool(valid.all())
+    for i, (e1, e2) in enumerate(errors):
+        end = cycle_end(v[i].numpy(), x[i].tolist(), target[i].tolist())
+        np.testing.assert_allclose(end, 0.0, atol=5e-5)
+        # one branch through zero error: the label moves from the loop in proportion to the error
+        change = float((v[i] - loop[0]).norm())
+        assert 1e-4 < change < 40.0 * math.hypot(e1, e2)

@@ -1,0 +1,101 @@
+"""The loop-steering policy: its structure, its symmetry and its round trip through SB3Agent.load."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import yaml
+
+import underactuated2r
+
+pytestmark = pytest.mark.skipif(
+    importlib.util.find_spec("stable_baselines3") is None, reason='torch and SB3 are the "rl" extra'
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "baselines"))
+
+
+@pytest.fixture(scope="module")
+def model():
+    import loop_steering
+    import torch
+
+    torch.manual_seed(0)
+    model, _env = loop_steering.make_model(0)
+    with torch.no_grad():  # a residual that is not zero, so that every part of the actor is exercised
+        for p in model.policy.mlp_extractor.residual.parameters():
+            p.add_(0.01 * torch.randn_like(p))
+    return model
+
+
+def observation(state: list[float], target: list[float]) -> np.ndarray:
+    import cycle_gradient
+
+    env = gym.make(underactuated2r.CYCLE_ENV_ID, **cycle_gradient.LOOP_ENV_KWARGS)
+    obs, _ = env.reset(seed=0, options={"initial_state": state, "target": target})
+    env.close()
+    return obs
+
+
+def test_the_action_is_the_actor_output_and_the_loop_is_odd_in_theta2(model) -> None:
+    import torch
+
+    actor = model.policy.mlp_extractor
+    obs = observation([0.2, 0.75, 0.1, -0.2], [0.3, 0.8])
+    action, _ = model.predict(obs, deterministic=True)
+    with torch.no_grad():
+        expected = actor.forward_actor(torch.tensor(obs[None]))[0].numpy()
+    np.testing.assert_allclose(action, np.clip(expected, -1, 1), atol=1e-6)
+    # mirror: loop(-theta2) = -loop(theta2), gain(-theta2) = gain(theta2)
+    theta2 = torch.tensor([0.8, -0.8, 2.0, -2.0])
+    loop, gain = actor.loop_and_gain(theta2)
+    np.testing.assert_allclose(loop[1].detach().numpy(), -loop[0].detach().numpy(), atol=1e-7)
+    np.testing.assert_allclose(gain[3].detach().numpy(), gain[2].detach().numpy(), atol=1e-7)
+    # the local part is linear in the error: doubling (errors, speeds) doubles the change from the loop
+    at_target = actor.local(torch.tensor(observation([0.3, 0.8, 0.0, 0.0], [0.3, 0.8])[None]))
+    small = actor.local(torch.tensor(observation([0.3, 0.79, 0.0, 0.0], [0.3, 0.8])[None]))
+    double = actor.local(torch.tensor(observation([0.3, 0.78, 0.0, 0.0], [0.3, 0.8])[None]))
+    np.testing.assert_allclose(
+        (double - at_target).detach().numpy(), 2 * (small - at_target).detach().numpy(), rtol=1e-3
+    )
+
+
+def test_a_fresh_residual_is_zero_and_the_action_net_is_a_fixed_identity() -> None:
+    import loop_steering
+    import torch
+
+    fresh, _ = loop_steering.make_model(1)
+    actor = fresh.policy.mlp_extractor
+    obs = torch.tensor(observation([0.0, 1.0, 0.0, 0.0], [0.2, 1.1])[None])
+    np.testing.assert_allclose(actor.forward_actor(obs).detach().numpy(), actor.local(obs).detach().numpy(), atol=0)
+    np.testing.assert_allclose(fresh.policy.action_net.weight.detach().numpy(), np.eye(6))
+    assert not any(p.requires_grad for p in fresh.policy.action_net.parameters())
+
+
+def test_sb3agent_loads_a_loop_steering_folder_and_runs_it_on_the_standard_env(model, tmp_path: Path) -> None:
+    import cycle_gradient
+
+    from underactuated2r.evaluation.agents import CycleAgent, SB3Agent
+
+    model.save(tmp_path / "model.zip")
+    config = {"algo": "ppo", "level": "cycle", "env_id": underactuated2r.CYCLE_ENV_ID,
+              "env_kwargs": dict(cycle_gradient.LOOP_ENV_KWARGS)}  # fmt: skip
+    (tmp_path / "config.yml").write_text(yaml.safe_dump(config))
+    agent = SB3Agent.load(tmp_path)
+    assert isinstance(agent, CycleAgent)
+    obs = observation([0.2, 0.75, 0.0, 0.0], [0.3, 0.8])
+    expected, _ = model.predict(obs, deterministic=True)
+    loaded, _ = agent.model.predict(obs, deterministic=True)
+    np.testing.assert_array_equal(loaded, expected)
+    env = gym.make(underactuated2r.ENV_ID)
+    obs, _ = env.reset(seed=0, options={"initial_state": [0.2, 0.75, 0.0, 0.0], "target": [0.3, 0.8]})
+    for _ in range(130):  # more than one 1.25 s cycle
+        action, _ = agent.predict(obs, deterministic=True)
+        obs, *_ = env.step(action)
+    assert agent.diagnostics["cycles"] == 2
