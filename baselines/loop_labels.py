@@ -11,7 +11,8 @@ branches, and a network cannot regress it. This module builds labels on one bran
 1. **Loops.** For each passive-joint angle ``theta2`` of the target a *loop*: an action of
    ``Underactuated2RCycle-v0`` (``joint1_to_target=True``) that starts and ends at rest
    at the target. It is found once, at a few angles, from the expert's solution for an
-   error of 1e-3 rad, then followed along ``theta2`` by continuation. The arm's mirror
+   error of 1e-3 rad; of the loops near it, the one whose first-order correction of a small
+   error contracts best is kept, and followed along ``theta2`` by continuation. The arm's mirror
    symmetry, ``(theta1, theta2, u) -> (-theta1, -theta2, -u)``, gives the loop at
    ``-theta2`` as minus the loop at ``theta2``.
 2. **Labels.** For a cycle-start state, the error (and the speed) is scaled from 0 to its
@@ -50,6 +51,8 @@ SEGMENTS = (
     (0.785, 0.2, 0.5 * math.pi - 0.2), (1.97, 0.5 * math.pi + 0.2, BRANCH_SWITCH), (2.8, BRANCH_SWITCH, math.pi - 0.2),
 )  # fmt: skip
 GRID_POINTS = 41
+#: Largest loop (action norm) a conditioned seed may be: larger loops are outside the first order's reach.
+CONDITIONED_MAX_NORM = 0.5
 
 
 def passive_residual(cycle: cg.TorchCycle, x: torch.Tensor, target: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
@@ -117,6 +120,70 @@ def _expert_seed(cycle: cg.TorchCycle, theta2: float) -> torch.Tensor:
     return cg.label_actions(cycle, data)[0]
 
 
+@torch.no_grad()
+def first_order_gain(
+    cycle: cg.TorchCycle, loop: torch.Tensor, theta2: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """At loops from rest at ``theta2``: ``J_v`` ``(B, 2, k)`` and the least-norm gain ``G = -pinv(J_v) J_eps`` ``(B, k, 4)``.
+
+    ``J_v`` and ``J_eps`` are forward-difference Jacobians of the passive joint's end state in
+    the action and in ``eps = (e1, e2, w dtheta1, w dtheta2)`` of the start (``e = target - x``,
+    ``w`` the env's end-speed weight).
+    """
+    n, k = loop.shape
+    rest, target = _rest_at(theta2)
+    h, w = 1e-6, cycle.end_speed_weight
+    shifts = torch.diag(torch.tensor([-h, -h, h / w, h / w], dtype=loop.dtype))
+    flat_x = torch.cat([rest[:, None], rest[:, None].expand(-1, k, -1), rest[:, None] + shifts], 1).reshape(-1, 4)
+    probes = loop[:, None] + h * torch.eye(k, dtype=loop.dtype)
+    flat_v = torch.cat([loop[:, None], probes, loop[:, None].expand(-1, 4, -1)], 1).reshape(-1, k)
+    r = passive_residual(cycle, flat_x, target.repeat_interleave(1 + k + 4, 0), flat_v).reshape(n, 1 + k + 4, 2)
+    jacobian_v = ((r[:, 1 : 1 + k] - r[:, :1]) / h).transpose(1, 2)
+    jacobian_eps = ((r[:, 1 + k :] - r[:, :1]) / h).transpose(1, 2)
+    return jacobian_v, -torch.linalg.pinv(jacobian_v) @ jacobian_eps
+
+
+@torch.no_grad()
+def first_order_score(
+    cycle: cg.TorchCycle, loop: torch.Tensor, theta2: torch.Tensor, error: float = 0.01, directions: int = 8
+) -> torch.Tensor:
+    """The worst one-cycle distance ratio of ``loop + G eps`` over start errors of size ``error`` in a fan of directions."""
+    _, gain = first_order_gain(cycle, loop, theta2)
+    worst = torch.zeros(len(loop), dtype=loop.dtype)
+    for j in range(directions):
+        angle = 2.0 * math.pi * (j + 0.5) / directions
+        _, target = _rest_at(theta2)
+        e = error * torch.tensor([math.cos(angle), math.sin(angle)], dtype=loop.dtype)
+        x = torch.cat([target - e, torch.zeros_like(target)], dim=1)
+        eps = torch.cat([e.expand(len(loop), 2), torch.zeros_like(target)], dim=1)
+        end, _, _ = cycle.run(x, target, loop + (gain @ eps[:, :, None])[:, :, 0], substeps=1)
+        ratio = cycle.distance(end, target) / cycle.distance(x, target)
+        worst = torch.maximum(worst, ratio.nan_to_num(math.inf))
+    return worst
+
+
+def _conditioned_seed(cycle: cg.TorchCycle, loop: torch.Tensor, theta2: float, candidates: int = 96) -> torch.Tensor:
+    """Of loops found from random perturbations of ``loop``, the one whose first order contracts best.
+
+    Loops of at most ``CONDITIONED_MAX_NORM`` and a peak torque within 60 % of the limit compete.
+    """
+    generator = torch.Generator().manual_seed(0)
+    angle = torch.full((candidates,), theta2, dtype=torch.float64)
+    direction = torch.randn(candidates, loop.numel(), generator=generator, dtype=torch.float64)
+    size = torch.linspace(0.0, 0.4, candidates, dtype=torch.float64)[:, None]
+    rest, target = _rest_at(angle)
+    v, residual = solve_passive(
+        cycle, rest, target, loop[None] + size * direction / direction.norm(dim=1, keepdim=True), 25, 0.1
+    )
+    with torch.no_grad():
+        _, torques, _ = cycle.run(rest, target, v, substeps=1)
+    peak = torques.abs().max(dim=1).values
+    ok = (residual < 1e-8) & (v.norm(dim=1) > 0.04) & (v.norm(dim=1) < CONDITIONED_MAX_NORM)
+    ok &= (v.abs() <= 1.0).all(dim=1) & (peak < 0.6 * cycle.torque_limit)
+    score = torch.where(ok, first_order_score(cycle, v, angle), torch.full_like(residual, math.inf))
+    return v[int(score.argmin())] if bool(ok.any()) else loop
+
+
 class LoopFamily:
     """Loops on a grid of ``theta2 > 0``, and the loop at any target angle (mirrored for ``theta2 < 0``)."""
 
@@ -141,6 +208,9 @@ class LoopFamily:
         weight = ((magnitude - low) / (high - low)).clamp(0.0, 1.0)[:, None]
         interpolated = (1 - weight) * self.loops[lower] + weight * self.loops[upper]
         near = torch.where(weight < 0.5, lower[:, None], upper[:, None])[:, 0]
+        # between the last loop of one branch and the first of the next, switch where the policy does
+        switch = (low < BRANCH_SWITCH) & (high > BRANCH_SWITCH)
+        near = torch.where(switch, torch.where(magnitude < BRANCH_SWITCH, lower, upper), near)
         apart = (self.loops[upper] - self.loops[lower]).norm(dim=1) > 0.05
         chosen = torch.where(apart[:, None], self.loops[near], interpolated)
         return sign[:, None] * chosen
@@ -151,8 +221,16 @@ class LoopFamily:
         return solve_passive(cycle, x, target, self.initial(theta2), iterations)
 
 
-def loop_family(cycle: cg.TorchCycle, points: int = GRID_POINTS, verbose: bool = False) -> LoopFamily:
-    """Follow a loop along ``theta2`` in each of ``SEGMENTS``, and keep per grid angle the lower-torque valid one."""
+def loop_family(
+    cycle: cg.TorchCycle, points: int = GRID_POINTS, conditioned: bool = True, verbose: bool = False
+) -> LoopFamily:
+    """Follow a loop along ``theta2`` in each of ``SEGMENTS``, and keep per grid angle the lower-torque valid one.
+
+    With ``conditioned`` (the default) each segment starts, instead of from the expert's loop,
+    from the loop near it whose first-order correction contracts best (``_conditioned_seed``):
+    the loops of a manifold differ by a factor of several in the conditioning of their
+    Jacobian, and the gain ``G`` a small error needs shrinks with it.
+    """
     start = time.perf_counter()
     grids = [torch.linspace(low, high, points, dtype=torch.float64) for _, low, high in SEGMENTS]
     seed_index = [int(torch.argmin((g - s).abs())) for g, (s, _, _) in zip(grids, SEGMENTS, strict=True)]
@@ -161,6 +239,9 @@ def loop_family(cycle: cg.TorchCycle, points: int = GRID_POINTS, verbose: bool =
     seeds = torch.stack([_expert_seed(cycle, float(g[i])) for g, i in zip(grids, seed_index, strict=True)])
     x, target = _rest_at(torch.stack([g[i] for g, i in zip(grids, seed_index, strict=True)]))
     polished, r = solve_passive(cycle, x, target, seeds, 20)
+    if conditioned:
+        seeds = torch.stack([_conditioned_seed(cycle, polished[s], float(x[s, 1])) for s in range(len(SEGMENTS))])
+        polished, r = solve_passive(cycle, x, target, seeds, 10)
     rows = torch.arange(len(SEGMENTS))
     loops[rows, seed_index], residual[rows, seed_index] = polished, r
     for direction in (1, -1):

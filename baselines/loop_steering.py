@@ -55,7 +55,7 @@ LOCAL_SEED_BASE = 9000
 @dataclass
 class Hyperparameters:
     local_targets: int = 4000
-    fit_iterations: int = 6000
+    fit_iterations: int = 12000
     fit_batch: int = 512
     fit_learning_rate: float = 3e-3
     fit_final_learning_rate: float = 1e-5
@@ -125,7 +125,8 @@ def local_data(cycle: cg.TorchCycle, family: ll.LoopFamily, n: int, seed: int) -
 
 def make_model(seed: int) -> tuple[PPO, Underactuated2RCycleEnv]:
     env = Underactuated2RCycleEnv(**cg.LOOP_ENV_KWARGS)
-    kwargs = {"actor_kwargs": {"speed_scale": env.plant.speed_scale, "speed_weight": env.end_speed_weight},
+    actor = {"speed_scale": env.plant.speed_scale, "speed_weight": env.end_speed_weight, "loop_arch": [128, 128]}
+    kwargs = {"actor_kwargs": actor,
               "log_std_init": -4.0}  # fmt: skip
     return PPO(LoopSteeringPolicy, env, policy_kwargs=kwargs, seed=seed, device="cpu"), env
 

@@ -91,3 +91,19 @@ def test_continuation_labels_end_at_the_target_and_stay_on_the_loops_branch(setu
         # one branch through zero error: the label moves from the loop in proportion to the error
         change = float((v[i] - loop[0]).norm())
         assert 1e-4 < change < 40.0 * math.hypot(e1, e2)
+
+
+def test_the_conditioned_seed_is_a_loop_whose_first_order_contracts_better_than_the_experts(setup) -> None:
+    import torch
+
+    _cg, ll, cycle, family = setup
+    angle = torch.tensor([THETA2], dtype=torch.float64)
+    expert_loop, _ = family.at(cycle, angle)
+    conditioned = ll._conditioned_seed(cycle, expert_loop[0], THETA2, candidates=48)
+    np.testing.assert_allclose(cycle_end(conditioned.numpy(), [0.0, THETA2, 0.0, 0.0], [0.0, THETA2]), 0.0, atol=2e-5)
+    scores = ll.first_order_score(cycle, torch.stack([expert_loop[0], conditioned]), angle.repeat(2))
+    assert float(scores[1]) < 0.5
+    assert float(scores[1]) < float(scores[0])
+    # the gain a small error needs shrinks with the conditioning
+    jacobians, gains = ll.first_order_gain(cycle, torch.stack([expert_loop[0], conditioned]), angle.repeat(2))
+    assert float(gains[1].norm()) < float(gains[0].norm())
