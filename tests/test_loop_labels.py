@@ -105,5 +105,5 @@ def test_the_conditioned_seed_is_a_loop_whose_first_order_contracts_better_than_
     assert float(scores[1]) < 0.5
     assert float(scores[1]) < float(scores[0])
     # the gain a small error needs shrinks with the conditioning
-    jacobians, gains = ll.first_order_gain(cycle, torch.stack([expert_loop[0], conditioned]), angle.repeat(2))
+    _jacobians, gains = ll.first_order_gain(cycle, torch.stack([expert_loop[0], conditioned]), angle.repeat(2))
     assert float(gains[1].norm()) < float(gains[0].norm())
