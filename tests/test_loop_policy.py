@@ -64,6 +64,10 @@ def test_the_action_is_the_actor_output_and_the_loop_is_odd_in_theta2(model) -> 
     np.testing.assert_allclose(
         (double - at_target).detach().numpy(), 2 * (small - at_target).detach().numpy(), rtol=1e-3
     )
+    # beyond local_radius the error is shortened: a 0.5 rad error moves the action as much as a radius-long one
+    far = actor.local(torch.tensor(observation([0.3, 0.3, 0.0, 0.0], [0.3, 0.8])[None]))
+    edge = actor.local(torch.tensor(observation([0.3, 0.8 - actor.local_radius, 0.0, 0.0], [0.3, 0.8])[None]))
+    np.testing.assert_allclose(far.detach().numpy(), edge.detach().numpy(), atol=1e-5)
 
 
 def test_a_fresh_residual_is_zero_and_the_action_net_is_a_fixed_identity() -> None:

@@ -16,7 +16,9 @@ The actor has that shape:
   those pieces it lies in (``angle_features``), and ``L`` is multiplied by the sign of
   ``theta2``;
 - ``eps = (e1, e2, w dtheta1, w dtheta2)``: the wrapped errors (rad) and the speeds
-  (rad/s) times ``speed_weight`` (s) at the cycle start;
+  (rad/s) times ``speed_weight`` (s) at the cycle start, shortened to at most
+  ``local_radius`` (the first order holds only for small errors; beyond it ``G @ eps``
+  would ask for maneuvers far outside the box);
 - ``R`` is a network of ``loop_features`` (``underactuated2r.evaluation.features``) for the
   large errors where the first-order change ``G @ eps`` is not enough. Its last layer
   starts at zero.
@@ -86,9 +88,11 @@ class LoopActor(nn.Module):
         residual_arch: tuple[int, ...] = (256, 256),
         value_arch: tuple[int, ...] = (64, 64),
         feature_gain: float = 10.0,
+        local_radius: float = 0.05,
     ) -> None:
         super().__init__()
         self.speed_scale, self.speed_weight, self.feature_gain = speed_scale, speed_weight, feature_gain
+        self.local_radius = local_radius
         self.loop = _mlp(3, loop_arch, ACTION_DIM)
         self.gain = _mlp(3, loop_arch, ACTION_DIM * ERROR_DIM)
         self.residual = _mlp(6, residual_arch, ACTION_DIM)
@@ -105,9 +109,11 @@ class LoopActor(nn.Module):
         return sign * self.loop(features), gain
 
     def local(self, observation: torch.Tensor) -> torch.Tensor:
-        """``L + G @ eps``: the loop and its first-order change, without the residual."""
+        """``L + G @ eps`` (``eps`` shortened to ``local_radius``): the loop and its first-order change, without the residual."""
         loop, gain = self.loop_and_gain(torch.atan2(observation[..., 9], observation[..., 8]))
         eps = error_vector(observation, self.speed_scale, self.speed_weight)
+        size = eps.norm(dim=-1, keepdim=True)
+        eps = eps * torch.clamp(self.local_radius / (size + 1e-12), max=1.0)
         return loop + (gain @ eps[..., None])[..., 0]
 
     def forward_actor(self, observation: torch.Tensor) -> torch.Tensor:
