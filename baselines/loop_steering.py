@@ -14,7 +14,9 @@ three joint-1 landing corrections, a 1.25 s period). The policy is
    ``J_v`` and ``J_eps`` the forward-difference Jacobians of the passive joint's end state.
 2. **Local fit.** ``L`` and ``G`` are regressed on them. ``R`` stays zero: with the local part
    alone, iterating cycles converges quadratically from small errors.
-3. **Through the cycle.** The analytic policy gradient of ``baselines/cycle_gradient.py``
+3. **Cloning the rest.** ``R`` is regressed on what the continuation labels of
+   ``baselines/loop_labels.py`` need beyond ``L + G eps``, relative to the error's size.
+4. **Through the cycle.** The analytic policy gradient of ``baselines/cycle_gradient.py``
    (the same log-distance loss, torque and box penalties, on-policy states) then trains ``R``
    for the large errors; ``L`` and ``G`` go on learning ten times slower, which sharpens them
    where it matters: the loop only needs to end at rest, not to be one particular loop.
@@ -43,7 +45,8 @@ import yaml
 from stable_baselines3 import PPO
 
 from underactuated2r.envs.cycle import Underactuated2RCycleEnv
-from underactuated2r.evaluation.loop_policy import LoopSteeringPolicy
+from underactuated2r.evaluation.features import loop_features
+from underactuated2r.evaluation.loop_policy import LoopSteeringPolicy, error_vector
 from underactuated2r.tasks import TaskDistribution, random_suite
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -59,6 +62,11 @@ class Hyperparameters:
     fit_batch: int = 512
     fit_learning_rate: float = 3e-3
     fit_final_learning_rate: float = 1e-5
+    label_tasks: int = 4000
+    bc_iterations: int = 3000
+    bc_learning_rate: float = 1e-3
+    #: Errors below this size weigh as this size in the cloning loss, which is relative to the error.
+    bc_error_floor: float = 0.03
     iterations: int = 1500
     learning_rate: float = 3e-4
     final_learning_rate: float = 2e-5
@@ -80,8 +88,8 @@ class Hyperparameters:
 
     @classmethod
     def quick(cls) -> Hyperparameters:
-        return cls(local_targets=16, fit_iterations=20, iterations=4, pool=200, refresh_every=2, refresh_tasks=8,
-                   dev_tasks=4, evaluate_every=2, checkpoint_every=2)  # fmt: skip
+        return cls(local_targets=16, fit_iterations=20, label_tasks=8, bc_iterations=5, iterations=4, pool=200,
+                   refresh_every=2, refresh_tasks=8, dev_tasks=4, evaluate_every=2, checkpoint_every=2)  # fmt: skip
 
 
 def family_for(cycle: cg.TorchCycle, root: Path) -> ll.LoopFamily:
@@ -166,6 +174,37 @@ def fit_local(model: PPO, data: dict[str, torch.Tensor], hp: Hyperparameters, se
     }
 
 
+def clone_residual(model: PPO, cycle: cg.TorchCycle, labels: dict[str, torch.Tensor], hp: Hyperparameters,
+                   seed: int) -> dict[str, float]:  # fmt: skip
+    """Regress ``R`` on what the continuation labels need beyond the local part, relative to the error size.
+
+    The loss is ``|R - (label - L - G eps)|^2 / max(|eps|, bc_error_floor)^2``: a cycle need only
+    shrink the error by a fraction, so a large error tolerates a proportionally larger action error.
+    Returns the median relative error after cloning.
+    """
+    actor = model.policy.mlp_extractor
+    observation = cycle.observation(labels["x"], labels["target"])
+    with torch.no_grad():
+        wanted = (labels["actions"].float() - actor.local(observation)).detach()
+        size = error_vector(observation, actor.speed_scale, actor.speed_weight).norm(dim=1)
+        weight = 1.0 / size.clamp(min=hp.bc_error_floor) ** 2
+    features = loop_features(observation, actor.speed_scale, actor.feature_gain)
+    optimizer = torch.optim.Adam(actor.residual.parameters(), lr=hp.bc_learning_rate)
+    generator = torch.Generator().manual_seed(seed)
+    for it in range(hp.bc_iterations):
+        fraction = it / max(1, hp.bc_iterations - 1)
+        for group in optimizer.param_groups:
+            group["lr"] = hp.bc_learning_rate * (1e-2) ** fraction
+        index = torch.randint(0, len(wanted), (hp.fit_batch,), generator=generator)
+        loss = (((actor.residual(features[index]) - wanted[index]) ** 2).sum(dim=1) * weight[index]).mean()
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+    with torch.no_grad():
+        relative = (actor.residual(features) - wanted).norm(dim=1) * weight.sqrt()
+    return {"labels": len(wanted), "relative_error_median": float(relative.median())}
+
+
 def local_check(model: PPO, cycle: cg.TorchCycle, n: int = 200) -> dict[str, float]:
     """Success at 0.01 rad of 10 s episodes from rest tasks with errors shrunk to 1 %, 3 % and 10 %."""
     out = {}
@@ -213,6 +252,10 @@ def train(seed: int, output: Path, hp: Hyperparameters, command: str) -> dict[st
         state["fit"] = fit_local(model, data, hp, seed)
         state["fit"].update(local_check(model, cycle, 50 if hp.fit_iterations < 100 else 200))
         print(f"seed {seed}: local fit", state["fit"], flush=True)
+        if hp.label_tasks > 0:
+            labels = cg.loop_labels(cycle, hp.label_tasks, seed, hp.min_error_scale, output / "labels.npz")
+            state["clone"] = clone_residual(model, cycle, labels, hp, seed)
+            print(f"seed {seed}: residual cloned", state["clone"], flush=True)
     suite = random_suite(hp.dev_tasks, cg.DEV_SUITE_SEED)
     dev = (torch.tensor([t.initial_state for t in suite], dtype=torch.float64),
            torch.tensor([t.target for t in suite], dtype=torch.float64))  # fmt: skip
@@ -289,6 +332,7 @@ def train(seed: int, output: Path, hp: Hyperparameters, command: str) -> dict[st
         ),
         "hyperparams": asdict(hp),
         "local_fit": state.get("fit", {}),
+        "residual_clone": state.get("clone", {}),
         "budget": {
             "iterations": state["iteration"],
             "simulated_cycles": state["cycles"],
@@ -302,6 +346,7 @@ def train(seed: int, output: Path, hp: Hyperparameters, command: str) -> dict[st
     }
     (output / "config.yml").write_text(yaml.safe_dump(config, sort_keys=False))
     checkpoint_path.unlink(missing_ok=True)
+    (output / "labels.npz").unlink(missing_ok=True)
     return config
 
 

@@ -103,3 +103,22 @@ def test_sb3agent_loads_a_loop_steering_folder_and_runs_it_on_the_standard_env(m
         action, _ = agent.predict(obs, deterministic=True)
         obs, *_ = env.step(action)
     assert agent.diagnostics["cycles"] == 2
+
+
+def test_a_quick_loop_steering_run_writes_a_folder_that_sb3agent_loads(tmp_path: Path) -> None:
+    import shutil
+
+    import loop_steering
+
+    from underactuated2r.evaluation.agents import CycleAgent, SB3Agent
+
+    shutil.copy(ROOT / "baselines" / "models" / "loop_cycle" / "loop_family.pt", tmp_path / "loop_family.pt")
+    assert loop_steering.main(["--quick", "--output-root", str(tmp_path)]) == 0
+    folder = tmp_path / "seed0"
+    config = yaml.safe_load((folder / "config.yml").read_text())
+    assert config["level"] == "cycle" and config["env_kwargs"]["joint1_corrections"] == 3
+    assert config["local_fit"]["local_points"] > 0 and config["residual_clone"]["labels"] > 0
+    assert config["budget"]["env_steps"] > 0 and not (folder / "checkpoint.pt").exists()
+    agent = SB3Agent.load(folder)
+    assert isinstance(agent, CycleAgent)
+    assert isinstance(agent.model.policy.mlp_extractor, type(loop_steering.make_model(0)[0].policy.mlp_extractor))
