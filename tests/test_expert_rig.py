@@ -8,9 +8,11 @@ import pytest
 
 import underactuated2r  # noqa: F401  (registers the env)
 from underactuated2r import SteeringExpert
+from underactuated2r.control.planner import PlannerConfig
 from underactuated2r.envs.perturbations import ActionDelay, EncoderQuantization
 from underactuated2r.evaluation import evaluate_policy, paper_cases, random_suite
 from underactuated2r.model import ArmParameters
+from underactuated2r.tasks import Task
 
 NOMINAL = ArmParameters()
 
@@ -119,3 +121,44 @@ def test_an_encoder_raises_the_period_floor_for_its_episode_only() -> None:
     plain = SteeringExpert.from_env(exact, params=NOMINAL)
     run(exact, plain, paper_cases()[0], 150)
     assert plain.planner.config.min_period == floor
+
+
+@pytest.mark.parametrize("counts", [4096, 1024])
+@pytest.mark.parametrize("realtime", [False, True])
+def test_the_first_cycle_with_an_encoder_is_planned_with_the_raised_floor(counts: int, realtime: bool) -> None:
+    tasks = [*paper_cases(), *random_suite(2, seed=10000)]
+    for task in tasks:
+        periods = {}
+        for encoder in (True, False):
+            env = gym.make("Underactuated2R-v0")
+            if encoder:
+                env = EncoderQuantization(env, counts)
+            expert = SteeringExpert.from_env(env, params=NOMINAL, realtime=realtime)
+            obs, _ = env.reset(seed=0, options=task.options())
+            action, _ = expert.predict(obs)
+            # Recognised from the first reading, before the first plan is made.
+            assert expert.front_end.in_use == ("encoder" if encoder else "exact"), task.name
+            while not expert.diagnostics["cycles"]:
+                obs, *_ = env.step(action)
+                action, _ = expert.predict(obs)
+            periods[encoder] = expert.diagnostics["cycles"][0]["period"]
+            assert expert.planner.config.min_period == (expert.period if encoder else PlannerConfig().min_period)
+        # The time objective's own choice on exact state is shorter: the floor is what made it period long.
+        assert periods[False] < 1.0 <= periods[True], (task.name, periods)
+
+
+def test_exact_angles_taken_for_an_encoder_at_rest_get_the_exact_floor_back_at_the_first_move() -> None:
+    # (0, 0.071) lies on the 20 000-count grid (355 / 113 is pi to 3e-7): an encoder's reading, until it moves.
+    env = gym.make("Underactuated2R-v0")
+    expert = SteeringExpert.from_env(env, params=NOMINAL)
+    floor = expert.planner.config.min_period
+    start = Task((0.0, 0.071, 0.0, 0.0), paper_cases()[0].target, name="near_pi_fraction")
+    obs, _ = env.reset(seed=0, options=start.options())
+    action, _ = expert.predict(obs)
+    assert expert.front_end.in_use == "encoder"
+    assert expert.planner.config.min_period == expert.period
+    for _ in range(20):
+        obs, *_ = env.step(action)
+        action, _ = expert.predict(obs)
+    assert expert.front_end.in_use == "exact"
+    assert expert.planner.config.min_period == floor

@@ -11,10 +11,12 @@ import pytest
 import underactuated2r  # noqa: F401  (registers the env)
 from underactuated2r.control.state_estimation import (
     DEFAULT_ANGLE_NOISE,
+    ENCODER_COUNTS,
     EXACT,
     SensorFrontEnd,
     StateEstimator,
     exact_state_estimator,
+    grid_counts,
 )
 from underactuated2r.envs.perturbations import ActionDelay, EncoderQuantization, ObservationDelay
 from underactuated2r.envs.underactuated2r import decode_observation
@@ -441,3 +443,114 @@ def test_front_end_keeps_exact_state_through_a_slow_drift() -> None:
         front.commanded(0.0)
         obs, *_ = env.step(np.zeros(1, dtype=np.float32))
     assert front.in_use == "exact"
+
+
+def float32_decoded(angles: np.ndarray) -> np.ndarray:
+    """Angles ``(..., 2)`` as ``decode_observation`` gives them back from the env's float32 cos/sin pairs."""
+    c = np.cos(angles).astype(np.float32).astype(np.float64)
+    s = np.sin(angles).astype(np.float32).astype(np.float64)
+    return np.arctan2(s, c)
+
+
+def coarsest_fitting_count(counts_read: np.ndarray, counts: int) -> int:
+    """The coarsest of ``ENCODER_COUNTS`` whose grid holds the readings ``k q`` (integers ``k``), in integers.
+
+    ``k / counts = j / M`` for a whole ``j`` exactly when ``counts / gcd(counts, k1, k2)`` divides ``M``.
+    """
+    needed = counts // math.gcd(counts, *(int(k) for k in counts_read))
+    return min(m for m in ENCODER_COUNTS if m % needed == 0)
+
+
+@pytest.mark.parametrize("counts", [4096, 1024])
+def test_front_end_recognises_an_encoder_at_rest_from_its_first_reading(counts: int) -> None:
+    quantum = 2 * math.pi / counts
+    env = EncoderQuantization(make(), counts)
+    coarse_seeds = []
+    for seed in range(12):
+        obs, info = env.reset(seed=seed)
+        read = info["perturbation"]["encoder"]["counts"]
+        front = SensorFrontEnd()
+        x = front.observe(decode_observation(obs)[0])
+        assert front.in_use == "encoder", f"seed {seed}"
+        # From one reading the count is known up to the readings' common factors (a quarter of readings
+        # fit half the count too): the coarsest candidate that holds both, by integer arithmetic.
+        expected = coarsest_fitting_count(read, counts)
+        assert front.quantum == pytest.approx(2 * math.pi / expected, rel=1e-12)
+        if expected < counts:
+            coarse_seeds.append(seed)
+        assert np.all(front.resolution.position >= front.quantum * (1 - 1e-9))  # the dead band from the start
+        # The reading is the last count edge passed: the estimate is within a count of the true angle.
+        assert np.all(np.abs(wrap(x[:2] - info["state"][:2])) <= front.quantum)
+    # Every reading in motion must fit too: the count narrows to the encoder's own, and the filter follows
+    # without taking the move of its readings' reference for measured speeds.
+    assert coarse_seeds, "no reading at rest that fits a coarser count among the seeds"
+    front = SensorFrontEnd()
+    outputs, _, truth = drive(env, front, smooth_torques(150, 6, 1.5), seed=coarse_seeds[0])
+    assert front.in_use == "encoder"
+    assert front.quantum == pytest.approx(quantum, rel=1e-12)
+    assert front.estimator is not None and front.estimator.angle_noise == pytest.approx(quantum / math.sqrt(12.0))
+    assert not front.estimator.speeds_used
+    e = state_error(np.array(outputs)[50:], np.array(truth)[50:])
+    assert np.abs(e[:, :2]).max() <= 2 * quantum
+    assert rms(e[:, 2:]) < 0.1
+
+
+def test_front_end_told_the_count_recognises_it_at_rest() -> None:
+    env = EncoderQuantization(make(), 1024)
+    obs, _ = env.reset(seed=11)
+    told = SensorFrontEnd(counts=1024)
+    told.observe(decode_observation(obs)[0])
+    assert told.in_use == "encoder" and told.quantum == 2 * math.pi / 1024
+    # Told another count, the same reading is no evidence (1024 counts lie on the 4096 grid, not the 1000 one).
+    other = SensorFrontEnd(counts=1000)
+    other.observe(decode_observation(obs)[0])
+    assert other.in_use == "exact"
+
+
+def test_exact_random_states_are_not_taken_for_an_encoder() -> None:
+    rng = np.random.default_rng(2024)
+    angles = rng.uniform(-math.pi, math.pi, (20_000, 2))
+    # An exact angle fits one of the candidates' grids with probability ~1.6e-3, so both ~2.6e-6:
+    # about 0.05 expected in 20 000 draws; a tolerance ten times too loose would give ~5.
+    for raw, decoded in zip(angles, float32_decoded(angles), strict=True):
+        assert grid_counts(raw) == () and grid_counts(decoded) == (), f"{raw} fits a grid"
+    env = make()
+    for seed in range(20):
+        obs, _ = env.reset(seed=seed)
+        front = SensorFrontEnd()
+        z = decode_observation(obs)[0]
+        np.testing.assert_array_equal(front.observe(z), z)
+        assert front.in_use == "exact"
+
+
+@pytest.mark.parametrize("angles", [(0.0, 0.0), (math.pi / 2, 0.0), (-math.pi / 6, math.pi / 4), (math.pi, -math.pi)])
+def test_designed_angles_are_no_evidence_of_an_encoder(angles: tuple[float, float]) -> None:
+    # On the grid of every count divisible by 12 or by 8, yet set by hand on exact sensors.
+    assert grid_counts(float32_decoded(np.array(angles))) == ()
+    front = SensorFrontEnd()
+    front.observe(np.array([*angles, 0.0, 0.0]))
+    assert front.in_use == "exact"
+
+
+def test_exact_angles_that_fit_a_grid_by_chance_are_exact_again_at_the_first_move() -> None:
+    # 0.071 rad is 226 counts of 20 000 to 6e-9 rad (355 / 113 is pi to 3e-7), and 0 is on every grid.
+    start = [0.0, 0.071, 0.0, 0.0]
+    assert grid_counts(float32_decoded(np.array(start[:2]))) != ()
+    env = make()
+    obs, _ = env.reset(seed=0, options={"initial_state": start, "target": [0.5, 0.8]})
+    front = SensorFrontEnd()
+    front.observe(decode_observation(obs)[0])
+    assert front.in_use == "encoder"
+    front.commanded(0.0)
+    moved = False
+    for tau in smooth_torques(60, 7, 1.5):
+        a, applied = action(tau)
+        obs, *_ = env.step(a)
+        z = decode_observation(obs)[0]
+        out = front.observe(z)
+        front.commanded(applied)
+        moved = moved or bool(np.any(np.abs(z[:2] - start[:2]) > 1e-6))
+        if moved:
+            assert front.in_use == "exact"
+            np.testing.assert_array_equal(out, z)
+    assert moved

@@ -19,8 +19,9 @@ brakes joint 1 to rest and tries again; it never raises in the middle of an epis
 **Sensors and delay.** Each measurement goes through
 ``underactuated2r.control.state_estimation.SensorFrontEnd`` first. Exact state passes
 through unchanged. With ``sensors="auto"`` (the default) an encoder is recognised from its
-readings (angles in whole counts, or speeds that are the difference of the angles) and
-from then on an extended Kalman filter on the expert's model gives the state. Told the
+readings (angles in whole counts, from the first reading at rest, or speeds that are the
+difference of the angles) and from then on an extended Kalman filter on the expert's model
+gives the state. Told the
 loop delay (``delay_steps``, control steps between a measurement and the torque it
 causes), the expert plans and tracks from the state the model predicts for the moment its
 torque acts, through the torques it has already commanded (Smith-predictor style). With
@@ -247,7 +248,10 @@ class SteeringExpert(Controller):
         min_period: the floor (s) of the ``"time"`` objective's period (default: the
             planner config's, 0.1 s); at least ``dt``. Once the front end recognises an
             encoder, the floor rises to ``period`` for the rest of the episode: its
-            differenced speeds need long cycles to average over.
+            differenced speeds need long cycles to average over. The front end recognises
+            an encoder from the first reading, at rest, when its angles lie on an encoder's
+            grid, so the first cycle is planned with the raised floor and the encoder's
+            dead band too.
         planning_budget: planning work per control step, in milliseconds of the model's
             estimated kernel time (counted, not timed; one estimated millisecond took about
             2 ms of CPU time on the project's shared 2-core Xeon).
@@ -431,6 +435,7 @@ class SteeringExpert(Controller):
             self.estimator.reset()
             self.inertia_estimator.reset()
             self.front_end.reset()
+        self._encoder_floor = False
         self._cycle_torques: list[float] = []
         self._recording = False
         self._plan: CyclePlan | None = None
@@ -496,10 +501,17 @@ class SteeringExpert(Controller):
 
     def compute_torque(self, state: FloatArray, target: FloatArray) -> float:
         state = self.front_end.observe(state)
-        if self.front_end.in_use == "encoder" and self.planner.config.min_period < self.period:
-            # Differenced encoder speeds need long cycles to average over: with an encoder the time
-            # objective's period floor rises to ``period`` (4096 counts: 63 % success at the 0.1 s floor).
-            self.planner.config = dataclasses.replace(self.planner.config, min_period=self.period)
+        # Differenced encoder speeds need long cycles to average over: with an encoder the time objective's
+        # period floor rises to ``period`` (4096 counts: 63 % success at the 0.1 s floor). The front end can
+        # know that from the first reading, before the first plan, and can take it back at the first move
+        # (exact angles that fitted an encoder's grid by chance): the floor follows it.
+        encoder = self.front_end.in_use == "encoder"
+        if encoder != self._encoder_floor:
+            self._encoder_floor = encoder
+            floor = self._planner_config.min_period
+            self.planner.config = dataclasses.replace(
+                self.planner.config, min_period=max(floor, self.period) if encoder else floor
+            )
         self._recording = False
         self._step_work = 0.0
         try:

@@ -93,7 +93,10 @@ __all__ = [
     "DEFAULT_MODEL_ERROR",
     "DEFAULT_PROCESS_NOISE",
     "DEFAULT_SPEED_NOISE",
+    "DESIGNED_DENOMINATORS",
+    "ENCODER_COUNTS",
     "EXACT",
+    "GRID_TOLERANCE",
     "MIN_QUANTUM",
     "RESOLUTION_SIGMAS",
     "SENSOR_MODES",
@@ -104,6 +107,7 @@ __all__ = [
     "SensorFrontEnd",
     "StateEstimator",
     "exact_state_estimator",
+    "grid_counts",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -282,6 +286,25 @@ class StateEstimator:
         """Record the torque (N m) just commanded; it acts on the plant ``delay_steps`` steps from now."""
         self._pending.append(finite("torque (N m)", torque))
 
+    def set_angle_noise(self, angle_noise: float) -> None:
+        """Take ``angle_noise`` (rad, in (0, pi]) for the angles from the next ``update`` on; the covariance stays.
+
+        For a sensor whose resolution is learnt from its readings: an encoder count found finer.
+        """
+        self.angle_noise = finite("angle_noise (rad)", angle_noise, low=0.0, high=math.pi, low_open=True)
+        self._R_diag[:2] = self.angle_noise**2
+
+    def shift_angles(self, delta: float) -> None:
+        """Move both angle estimates and the last angles read by ``delta`` (rad): the readings' reference moved.
+
+        The speed test of ``"auto"`` compares each reading with the last one, so a reference
+        moved between them would read as a speed that no difference explains.
+        """
+        delta = finite("delta (rad)", delta)
+        self._x[:2] += delta
+        _wrap_state(self._x)
+        self._previous_angles += delta
+
     def predicted_state(self) -> FloatArray:
         """The filtered state rolled forward through the ``delay_steps`` torques not yet acting (angles wrapped).
 
@@ -459,8 +482,55 @@ MIN_QUANTUM = 1e-4
 MIN_MOVING_STEPS = 20
 #: Angle change (rad) below which a reading counts as unchanged: a float32 cos/sin pair decodes to ~1e-7.
 ANGLE_CHANGE = 1e-6
-#: How far (in counts) an encoder's angle steps may lie from whole counts: float32 decoding, ~1e-4 count.
+#: How far (in counts) an encoder's angle steps may lie from whole counts: float32 decoding errs by ~1e-4
+#: count, and a step of many counts divided by a smallest step that errs too needs the margin.
 COUNT_TOLERANCE = 0.02
+#: How far (rad) a decoded angle may lie from a whole count and still read as one: the float32 decoding
+#: bound. ``cos`` and ``sin`` each round by a relative ``2^-24`` at most, which moves ``atan2`` by
+#: ``|cos sin| (|e_c| + |e_s|) <= 2^-24`` rad (measured worst: 0.70 of it): 4e-5 count at 4096 counts,
+#: 6e-4 at 65 536.
+GRID_TOLERANCE = 2.0**-24
+#: Counts per turn that ``"auto"`` tests the first reading against: binary counts of 8 to 16 bits, and
+#: quadrature (x4) counts of the usual decimal line counts, 100 to 5000 lines. All of the latter divide
+#: 20 000, and all of the former 65 536, so the test is as selective as those two grids alone.
+ENCODER_COUNTS = (
+    *(2**bits for bits in range(8, 17)),
+    *(4 * lines for lines in (100, 200, 250, 500, 1000, 1250, 2500, 5000)),
+)
+#: Denominators ``M`` of the designed angles, whole multiples of ``2 pi / M`` (0, pi / 2, pi / 3, pi / 4,
+#: pi / 6, ...), that a test or a task sets by hand: on the grid of many counts, so no evidence of one.
+DESIGNED_DENOMINATORS = tuple(range(1, 13))
+
+
+def _on_grid(angles: FloatArray, counts: NDArray[np.int64]) -> NDArray[np.bool_]:
+    """``(len(counts), len(angles))``: whether each angle lies within ``GRID_TOLERANCE`` of a multiple of ``2 pi / N``."""
+    turns = angles[None, :] * counts[:, None] / _TWO_PI
+    return np.abs(turns - np.round(turns)) * (_TWO_PI / counts[:, None]) <= GRID_TOLERANCE
+
+
+def _fits(angles: FloatArray, counts: NDArray[np.int64]) -> NDArray[np.bool_]:
+    """Per count ``N`` of ``counts``, whether every angle lies on its grid."""
+    return np.all(_on_grid(angles, counts), axis=1)
+
+
+def grid_counts(angles: ArrayLike, candidates: tuple[int, ...] = ENCODER_COUNTS) -> tuple[int, ...]:
+    """The ``candidates`` (counts per turn) on whose grid both ``angles`` (rad) lie, ascending: an encoder's reading.
+
+    Empty when both angles are designed ones (whole multiples of ``2 pi / M`` for ``M`` in
+    ``DESIGNED_DENOMINATORS``: 0, pi / 2, pi / 6, ...), which lie on many grids without an
+    encoder. An exact angle lands within ``GRID_TOLERANCE`` of a count of ``N`` with
+    probability ``2 GRID_TOLERANCE N / (2 pi)``; for ``ENCODER_COUNTS`` that is 1.6e-3 per
+    angle (the 65 536- and 20 000-count grids hold all the others), so 2.6e-6 for two
+    exact angles, and 1.6e-3 when one of them is designed (``SensorFrontEnd`` undoes such a
+    chance at the arm's first move).
+    """
+    theta = finite_array("angles", angles, shape=(2,))
+    if np.all(np.any(_on_grid(theta, np.asarray(DESIGNED_DENOMINATORS, dtype=np.int64)), axis=0)):
+        return ()
+    counts = np.asarray(sorted(candidates), dtype=np.int64)
+    if counts.size == 0:
+        return ()
+    return tuple(int(n) for n in counts[_fits(theta, counts)])
 
 
 class SensorFrontEnd:
@@ -476,12 +546,25 @@ class SensorFrontEnd:
       encoders (and ``EncoderQuantization``) give it, so the filter reads it as the middle
       of its count.
     - ``"auto"`` (default): ``"exact"`` until the readings show an encoder, then
-      ``"encoder"`` for the rest of the episode. The evidence is either speeds equal to
-      the backward difference of the angles while the arm moves, or ``MIN_MOVING_STEPS``
-      steps of motion in which every angle step is a whole number of one count of at
-      least ``MIN_QUANTUM`` (within ``COUNT_TOLERANCE``): exact angles move by amounts
-      that are no multiples of anything, an encoder's by whole counts. When ``counts`` is
-      not given, the count is the smallest step seen, rounded to a whole number per turn.
+      ``"encoder"`` for the rest of the episode. The first reading, at rest, is evidence
+      when both its angles lie on the grid of one count ``N`` (``grid_counts``): whole
+      multiples of ``2 pi / N`` to within ``GRID_TOLERANCE``, the float32 decoding bound,
+      for an ``N`` of ``ENCODER_COUNTS`` (``counts`` alone when given, up to 65 536), and
+      not both designed angles such as 0 or pi / 2. Exact angles fit by chance with
+      probability 2.6e-6 (measured: 1 of 10^6 seeded uniform random states, decoded from
+      float32 observations as the env gives them; it fitted the 65 536-count grid), or
+      1.6e-3 when one angle is a designed one; every later reading must fit one of the
+      counts that fitted so far, and when none is left (the first reading in motion of
+      such exact angles) the front end is ``"exact"`` again. Otherwise the evidence comes
+      from motion: either speeds equal to the backward difference of the angles, or
+      ``MIN_MOVING_STEPS`` steps in which every angle step is a whole number of one count
+      of at least ``MIN_QUANTUM`` (within ``COUNT_TOLERANCE``): exact angles move by
+      amounts that are no multiples of anything, an encoder's by whole counts. When
+      ``counts`` is not given, the count in use is the coarsest of the candidates whose
+      grid every reading so far lies on (the first reading fits half the count too when
+      both its counts are even, which each reading in motion makes four times less likely),
+      else the smallest step seen, rounded to a whole number per turn; the filter's angle
+      noise follows it.
 
     ``resolution`` is the dead band a controller should respect: zero for exact state,
     the filter's ``resolution`` (at least one count) with an encoder.
@@ -559,13 +642,18 @@ class SensorFrontEnd:
         self._differenced_steps = 0
         # Cleared once the readings have shown both continuous angles and measured speeds: nothing left to test.
         self._looking = True
-        self._first = True
+        self._grid_tested = False
+        # The candidate counts on whose grid every reading of the episode has lain, once the first one did.
+        self._grid: tuple[int, ...] = ()
+        self._filter_quantum = math.nan  # the count the filter's readings are centred on
 
     @property
     def quantum(self) -> float:
-        """The encoder count (rad) in use: from ``counts``, else the smallest angle step seen, else 4096 counts."""
+        """The encoder count (rad) in use: from ``counts``, the readings' grid, the smallest step seen, or 4096 counts."""
         if self.counts is not None:
             return 2.0 * math.pi / self.counts
+        if self._grid:
+            return 2.0 * math.pi / self._grid[0]
         if math.isfinite(self._smallest_step) and self._smallest_step >= MIN_QUANTUM:
             # An encoder has a whole number of counts per turn: this removes the float32 decoding error.
             return 2.0 * math.pi / round(2.0 * math.pi / self._smallest_step)
@@ -580,9 +668,23 @@ class SensorFrontEnd:
     def observe(self, measured_state: ArrayLike | None) -> FloatArray:
         """The state at which the next commanded torque will act, from this step's reading."""
         z = None if measured_state is None else finite_array("measured_state", measured_state, shape=(STATE_DIM,))
+        if z is not None and self._grid:
+            self._check_grid(z)
         if z is not None and self.mode == "auto" and self.in_use == "exact" and self._looking:
-            self._look_for_an_encoder(z)
+            if not self._grid_tested:
+                self._grid_tested = True
+                self._grid = grid_counts(z[:2], self._grid_candidates())
+                if self._grid:
+                    self.in_use = "encoder"
+            if self.in_use == "exact":
+                self._look_for_an_encoder(z)
         if self.in_use == "encoder":
+            if z is not None and self.mode == "auto":
+                self._follow_steps(z)
+            if self.delay_identifier is not None:
+                # A lost reading for the identifier: its readings stay in step with its torques, in case the
+                # readings turn out exact after all (``_check_grid``).
+                self.delay_identifier.observe(None)
             return self._filtered(z)
         if self.delay_identifier is not None:
             identified = self.delay_identifier.observe(z)
@@ -591,7 +693,6 @@ class SensorFrontEnd:
         if z is None:  # exact state with a lost reading: predict from the last one
             z = self._previous if self._previous is not None else np.zeros(STATE_DIM)
         self._previous = z.copy()
-        self._first = False
         return self._rolled(z)
 
     def commanded(self, torque: float) -> None:
@@ -629,16 +730,47 @@ class SensorFrontEnd:
             z = z.copy()
             z[:2] = -_wrap(-(z[:2] + 0.5 * self.quantum))
         if self.estimator is None:
+            self._filter_quantum = self.quantum
             options = {"angle_noise": self.quantum / math.sqrt(12.0), **self.estimator_options}
             self.estimator = StateEstimator(
                 self.params, self.dt, self.substeps, delay_steps=self.delay_steps, **options
             )
             start = z if z is not None else (self._previous if self._previous is not None else np.zeros(STATE_DIM))
             self.estimator.reset(start, pending=np.array(self._pending, dtype=np.float64))
-            self._first = False
             return self.estimator.predicted_state()
+        if self.quantum != self._filter_quantum:
+            # A finer count found: the middle of a reading's count moves, and the filter with it.
+            self.estimator.shift_angles(0.5 * (self.quantum - self._filter_quantum))
+            self.estimator.set_angle_noise(self.quantum / math.sqrt(12.0))
+            self._filter_quantum = self.quantum
         self.estimator.update(z)
         return self.estimator.predicted_state()
+
+    def _grid_candidates(self) -> tuple[int, ...]:
+        if self.counts is None:
+            return ENCODER_COUNTS
+        # A count finer than the finest candidate's takes in exact angles too often to be evidence at rest.
+        return (self.counts,) if self.counts <= max(ENCODER_COUNTS) else ()
+
+    def _check_grid(self, z: FloatArray) -> None:
+        """Keep the candidate counts on whose grid this reading lies too; none left: the angles were exact."""
+        # The first reading lies on the grid of half the count as well when both its counts are even (one
+        # reading in four), and on a quarter's one time in sixteen: every new reading divides that by four.
+        fits = _fits(z[:2], np.asarray(self._grid, dtype=np.int64))
+        self._grid = tuple(n for n, ok in zip(self._grid, fits, strict=True) if ok)
+        if not self._grid:
+            # Exact angles that fitted a grid by chance at rest, whose first reading in motion fits none.
+            self.in_use, self.estimator = "exact", None
+
+    def _follow_steps(self, z: FloatArray) -> None:
+        """Track the smallest angle step of an encoder in use, so that its count can follow it."""
+        if self._previous is not None and self.counts is None:
+            step = np.abs(_wrap(z[:2] - self._previous[:2]))
+            moving = step[step > ANGLE_CHANGE]
+            # A step below MIN_QUANTUM is no count of an encoder: it would make the count meaningless.
+            if moving.size and float(np.min(moving)) >= MIN_QUANTUM:
+                self._smallest_step = min(self._smallest_step, float(np.min(moving)))
+        self._previous = z.copy()
 
     def _look_for_an_encoder(self, z: FloatArray) -> None:
         previous, self._previous = self._previous, z.copy()
