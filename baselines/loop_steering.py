@@ -111,21 +111,7 @@ def local_data(cycle: cg.TorchCycle, family: ll.LoopFamily, n: int, seed: int) -
     distribution = TaskDistribution()
     theta2 = torch.tensor([distribution.sample_target(rng)[1] for _ in range(n)], dtype=torch.float64)
     loop, residual = family.at(cycle, theta2, iterations=10)
-    x, target = ll._rest_at(theta2)
-    h, w = 1e-6, cycle.end_speed_weight
-    k = loop.shape[1]
-    # the passive end state's Jacobians: columns of the action, then of eps = (e1, e2, w dq1, w dq2)
-    probes_v = loop[:, None] + h * torch.eye(k, dtype=loop.dtype)
-    shifts = torch.zeros(4, 4, dtype=loop.dtype)
-    shifts[0, 0], shifts[1, 1], shifts[2, 2], shifts[3, 3] = -h, -h, h / w, h / w  # e = target - x
-    probes_x = x[:, None] + shifts
-    flat_x = torch.cat([x[:, None], x[:, None].expand(-1, k, -1), probes_x], dim=1).reshape(-1, 4)
-    flat_v = torch.cat([loop[:, None], probes_v, loop[:, None].expand(-1, 4, -1)], dim=1).reshape(-1, k)
-    flat_t = target.repeat_interleave(1 + k + 4, 0)
-    r = ll.passive_residual(cycle, flat_x, flat_t, flat_v).reshape(n, 1 + k + 4, 2)
-    jacobian_v = ((r[:, 1 : 1 + k] - r[:, :1]) / h).transpose(1, 2)  # (n, 2, k)
-    jacobian_eps = ((r[:, 1 + k :] - r[:, :1]) / h).transpose(1, 2)  # (n, 2, 4)
-    gain = -torch.linalg.pinv(jacobian_v) @ jacobian_eps  # (n, k, 4)
+    jacobian_v, gain = ll.first_order_gain(cycle, loop, theta2)
     singular = torch.linalg.svdvals(jacobian_v)[:, -1]
     valid = (residual < 1e-7) & (loop.abs() <= 1.0).all(dim=1) & (singular > 1e-2)
     return {"theta2": theta2[valid], "loop": loop[valid], "gain": gain[valid], "valid": valid}

@@ -121,16 +121,8 @@ def first_order(cycle: cg.TorchCycle, family: ll.LoopFamily, n: int) -> dict[str
     x0, target = cg.tasks_tensor(n, ANALYSIS_SEED)
     theta2 = target[:, 1]
     loop, residual = family.at(cycle, theta2, iterations=10)
-    rest, at = ll._rest_at(theta2)
-    h, w, k = 1e-6, cycle.end_speed_weight, loop.shape[1]
-    shifts = torch.diag(torch.tensor([-h, -h, h / w, h / w], dtype=loop.dtype))
-    flat_x = torch.cat([rest[:, None], rest[:, None].expand(-1, k, -1), rest[:, None] + shifts], 1).reshape(-1, 4)
-    probes_v = loop[:, None] + h * torch.eye(k, dtype=loop.dtype)
-    flat_v = torch.cat([loop[:, None], probes_v, loop[:, None].expand(-1, 4, -1)], 1).reshape(-1, k)
-    r = ll.passive_residual(cycle, flat_x, at.repeat_interleave(1 + k + 4, 0), flat_v).reshape(n, 1 + k + 4, 2)
-    jacobian_v = ((r[:, 1 : 1 + k] - r[:, :1]) / h).transpose(1, 2)
-    jacobian_eps = ((r[:, 1 + k :] - r[:, :1]) / h).transpose(1, 2)
-    gain = -torch.linalg.pinv(jacobian_v) @ jacobian_eps
+    jacobian_v, gain = ll.first_order_gain(cycle, loop, theta2)
+    w = cycle.end_speed_weight
     ok = residual < 1e-7
     out: dict[str, Any] = {
         "tasks": n, "valid_loops": int(ok.sum()),
