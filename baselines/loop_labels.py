@@ -45,10 +45,12 @@ __all__ = ["LoopFamily", "continuation_labels", "loop_family", "solve_passive"]
 DAMPINGS = (1e-10, 1e-6, 1e-3, 1e-1)
 STEPS = 10
 TOLERANCE = 1e-5
+#: The second branch's grid starts this far (rad) beyond the switch, so that the loop at the switch is the first branch's.
+SWITCH_GAP = 1e-9
 #: Seeds of the loop families (rad) and the ranges of theta2 each one covers, for theta2 > 0. The
 #: folded arm needs two: the family from 1.97 rad grows past the torque budget beyond ``BRANCH_SWITCH``.
 SEGMENTS = (
-    (0.785, 0.2, 0.5 * math.pi - 0.2), (1.97, 0.5 * math.pi + 0.2, BRANCH_SWITCH), (2.8, BRANCH_SWITCH, math.pi - 0.2),
+    (0.785, 0.2, 0.5 * math.pi - 0.2), (1.97, 0.5 * math.pi + 0.2, BRANCH_SWITCH), (2.8, BRANCH_SWITCH + SWITCH_GAP, math.pi - 0.2),
 )  # fmt: skip
 GRID_POINTS = 41
 #: Largest loop (action norm) a conditioned seed may be: larger loops are outside the first order's reach.

@@ -45,26 +45,29 @@ import yaml
 from stable_baselines3 import PPO
 
 from underactuated2r.envs.cycle import Underactuated2RCycleEnv
-from underactuated2r.evaluation.features import loop_features
-from underactuated2r.evaluation.loop_policy import LoopSteeringPolicy, error_vector
-from underactuated2r.tasks import TaskDistribution, random_suite
+from underactuated2r.evaluation.loop_policy import PIECES, LoopSteeringPolicy, error_vector, piece_basis
+from underactuated2r.tasks import random_suite
 
 ROOT = Path(__file__).resolve().parents[1]
+#: Seeds of the DAgger rounds' task generators: ``DAGGER_SEED_BASE + 100 * seed + round``, in [9000, 10000).
+DAGGER_SEED_BASE = 9000
 MODELS = ROOT / "baselines" / "models"
-#: Seeds of the local-data generators: ``LOCAL_SEED_BASE + seed``.
-LOCAL_SEED_BASE = 9000
 
 
 @dataclass
 class Hyperparameters:
-    local_targets: int = 4000
-    fit_iterations: int = 12000
-    fit_batch: int = 512
-    fit_learning_rate: float = 3e-3
-    fit_final_learning_rate: float = 1e-5
+    #: Chebyshev degree of ``L`` and ``G`` on each piece, and the fitted loops per piece.
+    degree: int = 32
+    local_per_piece: int = 400
+    residual_arch: tuple[int, ...] = (256, 256)
     label_tasks: int = 4000
     bc_iterations: int = 3000
     bc_learning_rate: float = 1e-3
+    bc_batch: int = 512
+    #: DAgger: rounds of labels at the policy's own cycle starts, tasks run and labels drawn per round.
+    dagger_rounds: int = 4
+    dagger_tasks: int = 1000
+    dagger_labels: int = 3000
     #: Errors below this size weigh as this size in the cloning loss, which is relative to the error.
     bc_error_floor: float = 0.03
     iterations: int = 1500
@@ -88,7 +91,7 @@ class Hyperparameters:
 
     @classmethod
     def quick(cls) -> Hyperparameters:
-        return cls(local_targets=16, fit_iterations=20, label_tasks=8, bc_iterations=5, iterations=4, pool=200,
+        return cls(degree=4, local_per_piece=8, label_tasks=8, dagger_rounds=1, dagger_tasks=4, dagger_labels=8, bc_iterations=5, iterations=4, pool=200,
                    refresh_every=2, refresh_tasks=8, dev_tasks=4, evaluate_every=2, checkpoint_every=2)  # fmt: skip
 
 
@@ -104,12 +107,15 @@ def family_for(cycle: cg.TorchCycle, root: Path) -> ll.LoopFamily:
     return family
 
 
+def piece_angles(n: int) -> torch.Tensor:
+    """``n`` Chebyshev points of each of ``PIECES`` (``3 n`` angles of ``theta2 > 0``): where a polynomial fit is best conditioned."""
+    nodes = torch.cos(math.pi * (torch.arange(n, dtype=torch.float64) + 0.5) / n)
+    return torch.cat([0.5 * (low + high) + 0.5 * (high - low) * nodes for low, high in PIECES])
+
+
 @torch.no_grad()
-def local_data(cycle: cg.TorchCycle, family: ll.LoopFamily, n: int, seed: int) -> dict[str, torch.Tensor]:
-    """Loops and their gains at ``n`` target angles of the task distribution (valid ones only)."""
-    rng = np.random.default_rng(LOCAL_SEED_BASE + seed)
-    distribution = TaskDistribution()
-    theta2 = torch.tensor([distribution.sample_target(rng)[1] for _ in range(n)], dtype=torch.float64)
+def local_data(cycle: cg.TorchCycle, family: ll.LoopFamily, theta2: torch.Tensor) -> dict[str, torch.Tensor]:
+    """Loops and their gains at the angles ``theta2`` (valid ones only)."""
     loop, residual = family.at(cycle, theta2, iterations=10)
     jacobian_v, gain = ll.first_order_gain(cycle, loop, theta2)
     singular = torch.linalg.svdvals(jacobian_v)[:, -1]
@@ -117,46 +123,42 @@ def local_data(cycle: cg.TorchCycle, family: ll.LoopFamily, n: int, seed: int) -
     return {"theta2": theta2[valid], "loop": loop[valid], "gain": gain[valid], "valid": valid}
 
 
-def make_model(seed: int) -> tuple[PPO, Underactuated2RCycleEnv]:
+def make_model(seed: int, hp: Hyperparameters | None = None) -> tuple[PPO, Underactuated2RCycleEnv]:
+    hp = hp or Hyperparameters()
     env = Underactuated2RCycleEnv(**cg.LOOP_ENV_KWARGS)
-    actor = {"speed_scale": env.plant.speed_scale, "speed_weight": env.end_speed_weight, "loop_arch": [128, 128]}
-    kwargs = {"actor_kwargs": actor,
-              "log_std_init": -4.0}  # fmt: skip
+    actor = {"speed_scale": env.plant.speed_scale, "speed_weight": env.end_speed_weight, "degree": hp.degree,
+             "residual_arch": list(hp.residual_arch)}  # fmt: skip
+    kwargs = {"actor_kwargs": actor, "log_std_init": -4.0}
     return PPO(LoopSteeringPolicy, env, policy_kwargs=kwargs, seed=seed, device="cpu"), env
 
 
-def fit_local(model: PPO, data: dict[str, torch.Tensor], hp: Hyperparameters, seed: int) -> dict[str, float]:
-    """Regress ``L`` and ``G`` on the loops and gains: RMS errors of both on all the data after fitting."""
+@torch.no_grad()
+def fit_local(model: PPO, data: dict[str, torch.Tensor], check: dict[str, torch.Tensor]) -> dict[str, float]:
+    """Least squares for ``L`` and ``G`` on the loops and gains; errors on the held-out ``check`` loops.
+
+    The fit is in float64 (the layers then hold it in float32). The errors are action
+    norms for the loops, and relative to each gain entry's spread for the gains.
+    """
     actor = model.policy.mlp_extractor
-    parameters = list(actor.loop.parameters()) + list(actor.gain.parameters())
-    optimizer = torch.optim.Adam(parameters, lr=hp.fit_learning_rate)
-    theta2 = data["theta2"].float()
-    loop, gain = data["loop"].float(), data["gain"].float()
-    gain_scale = gain.reshape(len(theta2), -1).std(dim=0).clamp(min=1e-3).reshape(gain.shape[1:])
-    generator = torch.Generator().manual_seed(seed)
-    for it in range(hp.fit_iterations):
-        fraction = it / max(1, hp.fit_iterations - 1)
-        lr = hp.fit_learning_rate * (hp.fit_final_learning_rate / hp.fit_learning_rate) ** fraction
-        for group in optimizer.param_groups:
-            group["lr"] = lr
-        index = torch.randint(0, len(theta2), (hp.fit_batch,), generator=generator)
-        predicted_loop, predicted_gain = actor.loop_and_gain(theta2[index])
-        loss = ((predicted_loop - loop[index]) ** 2).sum(dim=1).mean() + 1e-2 * (
-            ((predicted_gain - gain[index]) / gain_scale) ** 2
-        ).mean()
-        optimizer.zero_grad()
-        loss.backward()
-        optimizer.step()
-    with torch.no_grad():
-        predicted_loop, predicted_gain = actor.loop_and_gain(theta2)
-        loop_error = (predicted_loop - loop).norm(dim=1)
-        loop_rms, loop_median = float(loop_error.pow(2).mean().sqrt()), float(loop_error.median())
-        gain_rms = float((((predicted_gain - gain) / gain_scale) ** 2).mean().sqrt())
+    basis = piece_basis(data["theta2"], actor.degree)
+    n = len(data["theta2"])
+    ridge = 1e-10 * torch.eye(basis.shape[1], dtype=basis.dtype)
+    normal = basis.T @ basis + ridge
+    loop_weights = torch.linalg.solve(normal, basis.T @ data["loop"])
+    gain_weights = torch.linalg.solve(normal, basis.T @ data["gain"].reshape(n, -1))
+    actor.loop.weight.copy_(loop_weights.T.float())
+    actor.gain.weight.copy_(gain_weights.T.float())
+    loop, gain = actor.loop_and_gain(check["theta2"].float())
+    loop_error = (loop.double() - check["loop"]).norm(dim=1)
+    spread = data["gain"].reshape(n, -1).std(dim=0).clamp(min=1e-3)
+    gain_error = ((gain.double() - check["gain"]).reshape(len(loop), -1) / spread).pow(2).mean().sqrt()
     return {
-        "loop_rms": loop_rms,
-        "loop_median": loop_median,
-        "gain_relative_rms": gain_rms,
-        "local_points": len(theta2),
+        "loop_error_median": float(loop_error.median()),
+        "loop_error_p99": float(loop_error.quantile(0.99)),
+        "loop_error_max": float(loop_error.max()),
+        "gain_relative_rms": float(gain_error),
+        "local_points": n,
+        "check_points": len(loop),
     }
 
 
@@ -171,17 +173,17 @@ def clone_residual(model: PPO, cycle: cg.TorchCycle, labels: dict[str, torch.Ten
     actor = model.policy.mlp_extractor
     observation = cycle.observation(labels["x"], labels["target"])
     with torch.no_grad():
-        wanted = (labels["actions"].float() - actor.local(observation)).detach()
+        features, sign = actor.residual_features(observation)
+        wanted = sign * (labels["actions"].float() - actor.local(observation))
         size = error_vector(observation, actor.speed_scale, actor.speed_weight).norm(dim=1)
         weight = 1.0 / size.clamp(min=hp.bc_error_floor) ** 2
-    features = loop_features(observation, actor.speed_scale, actor.feature_gain)
     optimizer = torch.optim.Adam(actor.residual.parameters(), lr=hp.bc_learning_rate)
     generator = torch.Generator().manual_seed(seed)
     for it in range(hp.bc_iterations):
         fraction = it / max(1, hp.bc_iterations - 1)
         for group in optimizer.param_groups:
             group["lr"] = hp.bc_learning_rate * (1e-2) ** fraction
-        index = torch.randint(0, len(wanted), (hp.fit_batch,), generator=generator)
+        index = torch.randint(0, len(wanted), (hp.bc_batch,), generator=generator)
         loss = (((actor.residual(features[index]) - wanted[index]) ** 2).sum(dim=1) * weight[index]).mean()
         optimizer.zero_grad()
         loss.backward()
@@ -189,6 +191,40 @@ def clone_residual(model: PPO, cycle: cg.TorchCycle, labels: dict[str, torch.Ten
     with torch.no_grad():
         relative = (actor.residual(features) - wanted).norm(dim=1) * weight.sqrt()
     return {"labels": len(wanted), "relative_error_median": float(relative.median())}
+
+
+def _labelled(path: Path, make: Any) -> dict[str, torch.Tensor]:
+    """Labels ``{x, target, actions}`` from ``path``, made by ``make()`` and saved there first (valid ones only)."""
+    if not path.is_file():
+        x, target, actions, valid = make()
+        path.parent.mkdir(parents=True, exist_ok=True)
+        np.savez_compressed(path, x=x.numpy(), target=target.numpy(), actions=actions.numpy(), valid=valid.numpy())
+    with np.load(path) as data:
+        keep = data["valid"]
+        return {k: torch.tensor(data[k][keep], dtype=torch.float64) for k in ("x", "target", "actions")}
+
+
+def dagger_round(model: PPO, cycle: cg.TorchCycle, family: ll.LoopFamily, hp: Hyperparameters, seed: int,
+                 round_index: int, path: Path) -> dict[str, torch.Tensor]:  # fmt: skip
+    """Continuation labels at the cycle starts the policy visits on fresh training tasks (DAgger's teacher step).
+
+    Starts inside the hold radius need no label; of the rest ``dagger_labels`` are drawn at random.
+    """
+
+    def make() -> tuple[torch.Tensor, ...]:
+        x0, t0 = cg.tasks_tensor(hp.dagger_tasks, DAGGER_SEED_BASE + 100 * seed + round_index, hp.min_error_scale)
+        starts = cg.episode(model, cycle, x0, t0, substeps=1)["starts"]
+        x = starts.reshape(-1, 4)
+        target = t0[:, None].expand(-1, starts.shape[1], -1).reshape(-1, 2)
+        actor = model.policy.mlp_extractor
+        size = error_vector(cycle.observation(x, target), actor.speed_scale, actor.speed_weight).norm(dim=1)
+        keep = torch.nonzero(torch.isfinite(size) & (size >= actor.hold_radius)).flatten()
+        generator = torch.Generator().manual_seed(DAGGER_SEED_BASE + 100 * seed + round_index)
+        keep = keep[torch.randperm(len(keep), generator=generator)[: hp.dagger_labels]]
+        actions, valid = ll.continuation_labels(cycle, family, x[keep], target[keep])
+        return x[keep], target[keep], actions, valid
+
+    return _labelled(path, make)
 
 
 def local_check(model: PPO, cycle: cg.TorchCycle, n: int = 200) -> dict[str, float]:
@@ -211,9 +247,12 @@ def train(seed: int, output: Path, hp: Hyperparameters, command: str) -> dict[st
             return done
     torch.manual_seed(seed)
     wall0, cpu0 = time.perf_counter(), time.process_time()
-    model, env = make_model(seed)
+    model, env = make_model(seed, hp)
     cycle = cg.TorchCycle(env)
     checkpoint_path = output / "checkpoint.pt"
+    suite = random_suite(hp.dev_tasks, cg.DEV_SUITE_SEED)
+    dev = (torch.tensor([t.initial_state for t in suite], dtype=torch.float64),
+           torch.tensor([t.target for t in suite], dtype=torch.float64))  # fmt: skip
     state: dict[str, Any] = {"iteration": 0, "curve": [], "cycles": 0, "refresh": 0, "wall": 0.0, "cpu": 0.0}
     actor = model.policy.mlp_extractor
     local_parameters = list(actor.loop.parameters()) + list(actor.gain.parameters())
@@ -234,17 +273,24 @@ def train(seed: int, output: Path, hp: Hyperparameters, command: str) -> dict[st
         print(f"seed {seed}: resumed at iteration {state['iteration']}", flush=True)
     else:
         family = family_for(cycle, output.parent)
-        data = local_data(cycle, family, hp.local_targets, seed)
-        state["fit"] = fit_local(model, data, hp, seed)
-        state["fit"].update(local_check(model, cycle, 50 if hp.fit_iterations < 100 else 200))
+        data = local_data(cycle, family, piece_angles(hp.local_per_piece))
+        check = local_data(cycle, family, piece_angles(max(4, hp.local_per_piece // 4) + 1))
+        state["fit"] = fit_local(model, data, check)
+        state["fit"].update(local_check(model, cycle, 50 if hp.local_per_piece < 100 else 200))
         print(f"seed {seed}: local fit", state["fit"], flush=True)
         if hp.label_tasks > 0:
             labels = cg.loop_labels(cycle, hp.label_tasks, seed, hp.min_error_scale, output / "labels.npz")
             state["clone"] = clone_residual(model, cycle, labels, hp, seed)
+            state["clone"].update(cg.dev_metrics(model, cycle, dev))
             print(f"seed {seed}: residual cloned", state["clone"], flush=True)
-    suite = random_suite(hp.dev_tasks, cg.DEV_SUITE_SEED)
-    dev = (torch.tensor([t.initial_state for t in suite], dtype=torch.float64),
-           torch.tensor([t.target for t in suite], dtype=torch.float64))  # fmt: skip
+            state["dagger"] = []
+            for k in range(hp.dagger_rounds):
+                visited = dagger_round(model, cycle, family, hp, seed, k, output / f"dagger{k}.npz")
+                labels = {key: torch.cat([labels[key], visited[key]]) for key in labels}
+                result = {"round": k + 1, **clone_residual(model, cycle, labels, hp, seed + 1000 * (k + 1))}
+                result.update(cg.dev_metrics(model, cycle, dev))
+                state["dagger"].append(result)
+                print(f"seed {seed}: DAgger", result, flush=True)
 
     def clock() -> tuple[float, float]:
         return time.perf_counter() - wall0, time.process_time() - cpu0
@@ -319,6 +365,7 @@ def train(seed: int, output: Path, hp: Hyperparameters, command: str) -> dict[st
         "hyperparams": asdict(hp),
         "local_fit": state.get("fit", {}),
         "residual_clone": state.get("clone", {}),
+        "dagger": state.get("dagger", []),
         "budget": {
             "iterations": state["iteration"],
             "simulated_cycles": state["cycles"],
@@ -332,7 +379,8 @@ def train(seed: int, output: Path, hp: Hyperparameters, command: str) -> dict[st
     }
     (output / "config.yml").write_text(yaml.safe_dump(config, sort_keys=False))
     checkpoint_path.unlink(missing_ok=True)
-    (output / "labels.npz").unlink(missing_ok=True)
+    for path in [output / "labels.npz", *output.glob("dagger*.npz")]:
+        path.unlink(missing_ok=True)
     return config
 
 

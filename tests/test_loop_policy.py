@@ -118,7 +118,65 @@ def test_a_quick_loop_steering_run_writes_a_folder_that_sb3agent_loads(tmp_path:
     config = yaml.safe_load((folder / "config.yml").read_text())
     assert config["level"] == "cycle" and config["env_kwargs"]["joint1_corrections"] == 3
     assert config["local_fit"]["local_points"] > 0 and config["residual_clone"]["labels"] > 0
+    assert [r["round"] for r in config["dagger"]] == [1] and config["dagger"][0]["labels"] >= config["residual_clone"][
+        "labels"
+    ]
     assert config["budget"]["env_steps"] > 0 and not (folder / "checkpoint.pt").exists()
     agent = SB3Agent.load(folder)
     assert isinstance(agent, CycleAgent)
     assert isinstance(agent.model.policy.mlp_extractor, type(loop_steering.make_model(0)[0].policy.mlp_extractor))
+
+
+def test_the_piece_basis_is_chebyshev_of_the_angle_within_its_piece() -> None:
+    import torch
+
+    from underactuated2r.evaluation.loop_policy import PIECES, piece_basis
+
+    rng = np.random.default_rng(0)
+    degree = 7
+    for index, (low, high) in enumerate(PIECES):
+        magnitude = rng.uniform(low, high, 20)
+        theta2 = magnitude * rng.choice([-1.0, 1.0], 20)
+        basis = piece_basis(torch.tensor(theta2), degree).numpy().reshape(20, len(PIECES), degree + 1)
+        expected = np.polynomial.chebyshev.chebvander(2 * (magnitude - low) / (high - low) - 1, degree)
+        np.testing.assert_allclose(basis[:, index], expected, atol=1e-12)
+        others = [j for j in range(len(PIECES)) if j != index]
+        assert not basis[:, others].any()
+
+
+def test_the_least_squares_local_fit_pins_smooth_loops_and_gains_to_high_precision() -> None:
+    import loop_steering
+    import torch
+
+    model, _ = loop_steering.make_model(0)
+    theta2 = loop_steering.piece_angles(60)
+    check_angles = loop_steering.piece_angles(17)
+
+    def smooth(t: torch.Tensor) -> dict[str, torch.Tensor]:  # loops and gains of a made-up smooth family
+        k = torch.arange(1, 7, dtype=torch.float64)
+        loop = 0.3 * torch.sin(k * t[:, None]) / k
+        gain = torch.cos(t[:, None, None] * torch.arange(24, dtype=torch.float64).reshape(6, 4) / 10)
+        return {"theta2": t, "loop": loop, "gain": gain}
+
+    fit = loop_steering.fit_local(model, smooth(theta2), smooth(check_angles))
+    assert fit["loop_error_max"] < 1e-5 and fit["gain_relative_rms"] < 1e-4
+    loop, _ = model.policy.mlp_extractor.loop_and_gain(-check_angles.float())
+    np.testing.assert_allclose(loop.detach().double().numpy(), -smooth(check_angles)["loop"].numpy(), atol=1e-5)
+
+
+def test_the_actor_is_odd_under_the_mirror_and_holds_still_inside_the_hold_radius(model) -> None:
+    import torch
+
+    actor = model.policy.mlp_extractor
+    state, target = [0.2, 0.75, 0.3, -0.4], [0.3, 0.8]
+    mirrored = [-v for v in state], [-v for v in target]
+    obs = torch.tensor(np.stack([observation(state, target), observation(*mirrored)]))
+    action = actor.forward_actor(obs)
+    assert action[0].abs().max() > 1e-3
+    np.testing.assert_allclose(action[1].detach().numpy(), -action[0].detach().numpy(), atol=1e-6)
+    inside = 0.5 * actor.hold_radius
+    outside = 2.0 * actor.hold_radius
+    near = torch.tensor(np.stack([observation([0.3, 0.8 - inside, 0.0, 0.0], target),
+                                  observation([0.3, 0.8 - outside, 0.0, 0.0], target)]))  # fmt: skip
+    held = actor.forward_actor(near)
+    assert not held[0].any() and held[1].abs().max() > 1e-4

@@ -5,28 +5,31 @@ corrects a small error is a full-size maneuver: a *loop* ``L(theta2)`` that star
 at rest at the target, changed in proportion to the error (``baselines/loop_labels.py``).
 The actor has that shape:
 
-    v = L(theta2_target) + G(theta2_target) @ eps + R(features)
+    v = L(theta2_target) + G(theta2_target) @ eps + R(eps, theta2_target)
 
-- ``L`` (6 outputs) and ``G`` (6 x 4 outputs) are networks of the target's passive-joint
-  angle ``theta2`` alone (from its ``cos`` and ``sin``, observation features 8 and 9),
-  one-dimensional functions a network learns precisely. The loops are smooth in ``theta2``
-  between the singular angles ``k pi / 2``, on one branch each side of ``BRANCH_SWITCH``, and
-  the mirror symmetry of the arm, ``(theta1, theta2, u) -> (-theta1, -theta2, -u)``, makes
-  ``L`` odd and ``G`` even in ``theta2``. So both networks see ``|theta2|`` and which of
-  those pieces it lies in (``angle_features``), and ``L`` is multiplied by the sign of
-  ``theta2``;
+- ``L`` (6 outputs) and ``G`` (6 x 4 outputs) are functions of the target's passive-joint
+  angle alone. The loops are smooth in ``theta2`` between the singular angles ``k pi / 2``,
+  on one branch each side of ``BRANCH_SWITCH``, and the mirror symmetry of the arm,
+  ``(theta1, theta2, u) -> (-theta1, -theta2, -u)``, makes ``L`` odd and ``G`` even in
+  ``theta2``. Both are linear layers on a fixed basis of ``|theta2|``: the Chebyshev
+  polynomials up to ``degree`` on each of the three pieces (``PIECES``). They must be
+  precise: a loop off by ``delta`` ends every cycle ``J_v delta`` from the target, a steady
+  error the gain cannot remove, so ``delta`` must stay near 1e-4 where a tanh MLP trained by
+  Adam stalls near 1e-3. A least-squares fit on the basis reaches 1e-5.
 - ``eps = (e1, e2, w dtheta1, w dtheta2)``: the wrapped errors (rad) and the speeds
   (rad/s) times ``speed_weight`` (s) at the cycle start, shortened to at most
-  ``local_radius`` (the first order holds only for small errors; beyond it ``G @ eps``
-  would ask for maneuvers far outside the box);
-- ``R`` is a network of ``loop_features`` (``underactuated2r.evaluation.features``) for the
-  large errors where the first-order change ``G @ eps`` is not enough. Its last layer
-  starts at zero.
+  ``local_radius`` in ``G @ eps`` (the first order holds only for small errors).
+- ``R`` is an MLP for the large errors, where ``G @ eps`` is not enough, of the mirrored
+  error ``s eps`` and the target's place in its piece (``s`` the sign of ``theta2``), its
+  output times ``s``: odd like ``L``. Its last layer starts at zero.
+- Inside ``hold_radius`` (``|eps|``, default 1e-3) the action is zero: a zero action from
+  rest holds the arm at rest, and a loop would take it out of the tolerance for a cycle
+  to correct an error the tolerance already accepts.
 
 The action is ``v`` itself (SB3's ``action_net`` is the identity and is not trained), so the
-deterministic action is one forward pass of these three networks: no solver and no table
-runs at decision time. The critic is a plain MLP of the 12 features (used only when SB3 trains
-the policy further). It needs ``torch`` (the ``rl`` extra).
+deterministic action is one forward pass: no solver and no table runs at decision time. The
+critic is a plain MLP of the 12 features (used only when SB3 trains the policy further).
+It needs ``torch`` (the ``rl`` extra).
 """
 
 from __future__ import annotations
@@ -38,27 +41,41 @@ import torch
 from stable_baselines3.common.policies import ActorCriticPolicy
 from torch import nn
 
-from underactuated2r.evaluation.features import loop_features
-
-__all__ = ["BRANCH_SWITCH", "LoopActor", "LoopSteeringPolicy", "angle_features", "error_vector"]
+__all__ = ["BRANCH_SWITCH", "PIECES", "LoopActor", "LoopSteeringPolicy", "error_vector", "piece_basis"]
 
 ACTION_DIM = 6
 ERROR_DIM = 4
-#: |theta2| (rad) beyond which the folded arm's loops come from a second branch (``baselines/loop_labels.py``).
-BRANCH_SWITCH = 2.5
+#: |theta2| (rad) beyond which the folded arm's loops come from a second branch (``baselines/loop_labels.py``):
+#: the first branch's peak torque reaches 4.9 N m there, and the second exists from 2.48 rad on.
+BRANCH_SWITCH = 2.53
+#: The pieces of ``|theta2|`` (rad) on which the loops are smooth: between the singular angles
+#: (outside the task distribution's 0.2 rad margin) and each side of ``BRANCH_SWITCH``.
+PIECES = ((0.2, 0.5 * math.pi - 0.2), (0.5 * math.pi + 0.2, BRANCH_SWITCH), (BRANCH_SWITCH, math.pi - 0.2))
 
 
-def angle_features(theta2: torch.Tensor) -> torch.Tensor:
-    """``(|theta2| - pi/2, [|theta2| > pi/2], [|theta2| > BRANCH_SWITCH])``, shape ``(..., 3)``: the piece and the place in it."""
+def piece_index(magnitude: torch.Tensor) -> torch.Tensor:
+    """Which of ``PIECES`` each ``|theta2|`` belongs to (0, 1 or 2; the bands between pieces go to the nearer one)."""
+    return (magnitude >= 0.5 * math.pi).long() + (magnitude >= BRANCH_SWITCH).long()
+
+
+def piece_coordinate(magnitude: torch.Tensor) -> torch.Tensor:
+    """``|theta2|`` mapped onto ``[-1, 1]`` across its piece (clamped outside it)."""
+    index = piece_index(magnitude)
+    low = torch.tensor([a for a, _ in PIECES], dtype=magnitude.dtype, device=magnitude.device)[index]
+    high = torch.tensor([b for _, b in PIECES], dtype=magnitude.dtype, device=magnitude.device)[index]
+    return (2.0 * (magnitude - low) / (high - low) - 1.0).clamp(-1.0, 1.0)
+
+
+def piece_basis(theta2: torch.Tensor, degree: int) -> torch.Tensor:
+    """Chebyshev polynomials ``T_0 .. T_degree`` of ``piece_coordinate(|theta2|)``, in the slot of its piece: ``(..., 3 (degree + 1))``."""
     magnitude = theta2.abs()
-    return torch.stack(
-        [
-            magnitude - 0.5 * math.pi,
-            (magnitude > 0.5 * math.pi).to(theta2.dtype),
-            (magnitude > BRANCH_SWITCH).to(theta2.dtype),
-        ],
-        dim=-1,
-    )
+    s = piece_coordinate(magnitude)
+    terms = [torch.ones_like(s), s]
+    for _ in range(2, degree + 1):
+        terms.append(2.0 * s * terms[-1] - terms[-2])
+    chebyshev = torch.stack(terms[: degree + 1], dim=-1)
+    one_hot = nn.functional.one_hot(piece_index(magnitude), len(PIECES)).to(theta2.dtype)
+    return (one_hot[..., :, None] * chebyshev[..., None, :]).flatten(-2)
 
 
 def error_vector(observation: torch.Tensor, speed_scale: float, speed_weight: float) -> torch.Tensor:
@@ -78,24 +95,25 @@ def _mlp(inputs: int, hidden: tuple[int, ...], outputs: int) -> nn.Sequential:
 
 
 class LoopActor(nn.Module):
-    """``L(theta2) + G(theta2) @ eps + R(features)`` with a value MLP beside it (SB3's ``mlp_extractor`` slot)."""
+    """``L(theta2) + G(theta2) @ eps + R(eps, theta2)`` with a value MLP beside it (SB3's ``mlp_extractor`` slot)."""
 
     def __init__(
         self,
         speed_scale: float = 10.0,
         speed_weight: float = 0.2,
-        loop_arch: tuple[int, ...] = (64, 64),
+        degree: int = 32,
         residual_arch: tuple[int, ...] = (256, 256),
         value_arch: tuple[int, ...] = (64, 64),
-        feature_gain: float = 10.0,
         local_radius: float = 0.05,
+        hold_radius: float = 1e-3,
     ) -> None:
         super().__init__()
-        self.speed_scale, self.speed_weight, self.feature_gain = speed_scale, speed_weight, feature_gain
-        self.local_radius = local_radius
-        self.loop = _mlp(3, loop_arch, ACTION_DIM)
-        self.gain = _mlp(3, loop_arch, ACTION_DIM * ERROR_DIM)
-        self.residual = _mlp(6, residual_arch, ACTION_DIM)
+        self.speed_scale, self.speed_weight, self.degree = speed_scale, speed_weight, degree
+        self.local_radius, self.hold_radius = local_radius, hold_radius
+        features = len(PIECES) * (degree + 1)
+        self.loop = nn.Linear(features, ACTION_DIM, bias=False)
+        self.gain = nn.Linear(features, ACTION_DIM * ERROR_DIM, bias=False)
+        self.residual = _mlp(ERROR_DIM + len(PIECES) + 1, residual_arch, ACTION_DIM)
         nn.init.zeros_(self.residual[-1].weight)
         nn.init.zeros_(self.residual[-1].bias)
         self.value = nn.Sequential(_mlp(12, value_arch[:-1], value_arch[-1]), nn.Tanh())
@@ -103,22 +121,37 @@ class LoopActor(nn.Module):
 
     def loop_and_gain(self, theta2: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """``L(theta2)`` ``(..., 6)`` and ``G(theta2)`` ``(..., 6, 4)``."""
-        features = angle_features(theta2)
+        basis = piece_basis(theta2, self.degree)
         sign = torch.where(theta2 < 0, -1.0, 1.0).to(theta2.dtype)[..., None]
-        gain = self.gain(features).reshape(*theta2.shape, ACTION_DIM, ERROR_DIM)
-        return sign * self.loop(features), gain
+        gain = self.gain(basis).reshape(*theta2.shape, ACTION_DIM, ERROR_DIM)
+        return sign * self.loop(basis), gain
+
+    @staticmethod
+    def target_angle(observation: torch.Tensor) -> torch.Tensor:
+        return torch.atan2(observation[..., 9], observation[..., 8])
 
     def local(self, observation: torch.Tensor) -> torch.Tensor:
         """``L + G @ eps`` (``eps`` shortened to ``local_radius``): the loop and its first-order change, without the residual."""
-        loop, gain = self.loop_and_gain(torch.atan2(observation[..., 9], observation[..., 8]))
+        loop, gain = self.loop_and_gain(self.target_angle(observation))
         eps = error_vector(observation, self.speed_scale, self.speed_weight)
         size = eps.norm(dim=-1, keepdim=True)
         eps = eps * torch.clamp(self.local_radius / (size + 1e-12), max=1.0)
         return loop + (gain @ eps[..., None])[..., 0]
 
+    def residual_features(self, observation: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The residual network's input ``(s eps, piece one-hot, piece coordinate)`` and the sign ``s``."""
+        theta2 = self.target_angle(observation)
+        sign = torch.where(theta2 < 0, -1.0, 1.0).to(observation.dtype)[..., None]
+        magnitude = theta2.abs()
+        one_hot = nn.functional.one_hot(piece_index(magnitude), len(PIECES)).to(observation.dtype)
+        eps = error_vector(observation, self.speed_scale, self.speed_weight)
+        return torch.cat([sign * eps, one_hot, piece_coordinate(magnitude)[..., None]], dim=-1), sign
+
     def forward_actor(self, observation: torch.Tensor) -> torch.Tensor:
-        residual = self.residual(loop_features(observation, self.speed_scale, self.feature_gain))
-        return self.local(observation) + residual
+        features, sign = self.residual_features(observation)
+        action = self.local(observation) + sign * self.residual(features)
+        hold = error_vector(observation, self.speed_scale, self.speed_weight).norm(dim=-1, keepdim=True)
+        return torch.where(hold < self.hold_radius, torch.zeros_like(action), action)
 
     def forward_critic(self, observation: torch.Tensor) -> torch.Tensor:
         return self.value(observation)
