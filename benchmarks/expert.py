@@ -26,6 +26,7 @@ import numpy as np
 
 import underactuated2r  # noqa: F401  (registers the env)
 from underactuated2r import ENV_ID, SteeringExpert, model
+from underactuated2r.control.planner import PlannerConfig
 from underactuated2r.evaluation import EvaluationResult, evaluate_policy
 from underactuated2r.evaluation.executors import add_executor_arguments, describe_executor, executor_from_options
 from underactuated2r.model import ArmParameters
@@ -168,8 +169,8 @@ def main() -> None:
         f"- wall time: {elapsed:.0f} s (machine and git commit at the end); executor: {ran_on['executor']}"
         f" ({ran_on['workers']} worker{'s' if ran_on['workers'] != 1 else ''})",
         "- env defaults: dt = 0.01 s, 8 RK4 substeps, torque limit 5 N m, 10 s episodes; expert defaults "
-        "(objective time: each cycle at the shortest period whose peak torque fits 0.9 x the limit; eta = 0,"
-        " 8 Legendre terms).",
+        "(objective time: each cycle at the shortest period whose peak torque fits "
+        f"{PlannerConfig().time_torque_margin:g} x the limit; eta = 0, {PlannerConfig().n_basis} Legendre terms).",
         "",
         "## (a) Paper cases (exact model)",
         "",

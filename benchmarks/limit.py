@@ -39,6 +39,7 @@ import numpy as np
 import underactuated2r  # noqa: F401  (registers the env)
 from underactuated2r import SteeringExpert
 from underactuated2r.control.mpc import MPCController
+from underactuated2r.control.planner import PlannerConfig
 from underactuated2r.control.trajopt import TimeOptimalPlanner, TrajoptConfig, replay
 from underactuated2r.evaluation import evaluate_policy
 from underactuated2r.evaluation.executors import (
@@ -59,8 +60,9 @@ LOW_TORQUES = (1.0, 0.5)
 #: The low-torque block's tasks: the paper's cases and this many random tasks of the main suite.
 LOW_RANDOM = 3
 OBJECTIVES = ("time", "effort")
-#: The planner's default torque margin: its plans keep the peak within this fraction of the limit.
-TORQUE_MARGIN = 0.9
+#: The planner's default torque margins: the plans of each objective keep the peak within this fraction of the limit.
+TORQUE_MARGIN = PlannerConfig().time_torque_margin
+EFFORT_TORQUE_MARGIN = PlannerConfig().torque_margin
 
 #: The code each cached quantity depends on (package-relative globs).
 TSTAR_SOURCES = ("control/trajopt/*.py", "control/tracking.py", "model/*.py", "envs/underactuated2r.py")
@@ -402,8 +404,9 @@ def main() -> None:
         "certified global bound. **T_replay** rounds it up to whole env steps (a fixed-time re-solve with one "
         "interval per env step) and is executed in the env. **Ratio** = convergence time (shared metric) / T\\*. "
         'The expert runs with `objective="time"` (the default: each cycle\'s period is the shortest whole number '
-        'of control steps whose planned peak torque fits 0.9 × the limit) and with `objective="effort"` (a '
-        "period of at least 1 s and the least-effort plan, the previous behaviour).",
+        f"of control steps whose planned peak torque fits {TORQUE_MARGIN:g} × the limit) and with "
+        f'`objective="effort"` (a period of at least 1 s and the least-effort plan inside {EFFORT_TORQUE_MARGIN:g} '
+        "× the limit, the previous behaviour).",
         "",
         "## Summary",
         "",

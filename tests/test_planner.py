@@ -43,7 +43,7 @@ def test_one_cycle_rest_to_rest_on_exact_model(planner: CyclePlanner) -> None:
     x0 = np.array([0.0, 1.1, 0.0, 0.0])
     plan = planner.plan(x0, np.array([0.5, 0.8]))
     assert plan.success, plan.reason
-    assert plan.peak_torque <= 0.9 * 5.0 + 1e-9
+    assert plan.peak_torque <= 0.95 * 5.0 + 1e-9
     # Re-execute the plan independently, at the env's own integration (8 substeps).
     coeffs = plan.coefficients @ basis_matrix(8) / plan.period**2
     states, _ = rollout_acceleration_polynomial_zoh(PARAMS, x0, coeffs, plan.period, 0.01, 8)
@@ -75,7 +75,7 @@ def test_period_is_stretched_under_a_small_torque_limit() -> None:
     pl = CyclePlanner(PARAMS, 0.01, 1.0, library=default_library(PARAMS.H))
     plan = pl.plan(np.array([0.0, 1.1, 0.0, 0.0]), np.array([0.5, 0.8]))
     assert plan.success and plan.period > 1.0
-    assert plan.peak_torque <= 0.9 + 1e-9
+    assert plan.peak_torque <= 0.95 + 1e-9
 
 
 def test_solver_failure_is_reported_not_raised() -> None:

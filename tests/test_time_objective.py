@@ -80,7 +80,8 @@ def test_selection_picks_the_least_peak_candidate() -> None:
 
 
 def test_the_time_plan_runs_at_the_shortest_period_that_fits(library) -> None:  # type: ignore[no-untyped-def]
-    limit = 0.9 * 5.0
+    limit = 0.95 * 5.0  # the time objective's documented margin
+    assert PlannerConfig().time_torque_margin == 0.95
     fast = CyclePlanner(PARAMS, 0.01, 5.0, library=library).plan(X0, TARGET)
     slow = CyclePlanner(PARAMS, 0.01, 5.0, config=PlannerConfig(objective="effort"), library=library).plan(X0, TARGET)
     assert fast.success and slow.success
@@ -89,6 +90,8 @@ def test_the_time_plan_runs_at_the_shortest_period_that_fits(library) -> None:  
     assert fast.peak_torque <= limit + 1e-9
     # One step shorter, the same plan scaled (torques ~ 1 / T^2) would be over the margin.
     assert fast.peak_torque * (fast.period / (fast.period - 0.01)) ** 2 > limit
+    # The time objective spends its own margin, beyond the effort objective's 0.9 x the limit.
+    assert fast.peak_torque > 0.9 * 5.0
     assert fast.period < slow.period and slow.period == pytest.approx(1.0)
     assert normalised_peak(fast.torques, fast.period)[0] <= normalised_peak(slow.torques, slow.period)[0]
     # Re-executed independently at the env's integration, the plan lands at the target.
@@ -101,10 +104,46 @@ def test_the_time_plan_runs_at_the_shortest_period_that_fits(library) -> None:  
 def test_with_friction_the_period_is_re_solved_and_checked(library) -> None:  # type: ignore[no-untyped-def]
     rough = PARAMS.replace(b2=0.01, coulomb2=0.005)
     plan = CyclePlanner(rough, 0.01, 5.0, library=library).plan(X0, TARGET)
-    assert plan.success and plan.peak_torque <= 0.9 * 5.0 + 1e-9
+    assert plan.success and plan.peak_torque <= 0.95 * 5.0 + 1e-9
     coefficients = plan.coefficients @ basis_matrix(8) / plan.period**2
     states, _ = rollout_acceleration_polynomial_zoh(rough, X0, coefficients, plan.period, 0.01, 4)
     assert np.max(np.abs(states[-1, :2] - TARGET)) < 1e-6
+
+
+def test_a_smaller_time_margin_gives_a_longer_period_in_the_ratio_of_the_square_root(library) -> None:  # type: ignore[no-untyped-def]
+    # The margin sets the period: T ~ sqrt(normalised peak / (margin x limit)), up to whole control steps.
+    plans = {
+        margin: CyclePlanner(PARAMS, 0.01, 5.0, config=PlannerConfig(time_torque_margin=margin), library=library).plan(
+            X0, TARGET
+        )
+        for margin in (0.95, 0.6)
+    }
+    assert all(plan.success for plan in plans.values())
+    for margin, plan in plans.items():
+        assert plan.peak_torque <= margin * 5.0 + 1e-9
+    expected = plans[0.95].period * np.sqrt(0.95 / 0.6)
+    assert abs(plans[0.6].period - expected) <= 0.03
+
+
+def test_a_per_plan_minimax_budget_is_the_config_s(library) -> None:  # type: ignore[no-untyped-def]
+    # A plan made ahead of its cycle asks for fewer descent iterations: the same plan as a config with that many.
+    planner = CyclePlanner(PARAMS, 0.01, 5.0, library=library, seed=3)
+    assert planner.config.minimax_iterations == 60
+    override = planner.plan(X0, TARGET, minimax_iterations=20)
+    configured = CyclePlanner(
+        PARAMS, 0.01, 5.0, config=PlannerConfig(minimax_iterations=20), library=library, seed=3
+    ).plan(X0, TARGET)
+    assert override.success and configured.success
+    np.testing.assert_array_equal(override.coefficients, configured.coefficients)
+    assert override.period == configured.period
+    # Without the descent the least-peak selection alone needs at least as long a period.
+    selected = planner.plan(X0, TARGET, minimax_iterations=0)
+    full = planner.plan(X0, TARGET)
+    assert selected.success and full.success
+    assert normalised_peak(full.torques, full.period)[0] <= normalised_peak(selected.torques, selected.period)[0]
+    assert full.period <= selected.period
+    with pytest.raises(ValueError, match="minimax_iterations"):
+        planner.plan(X0, TARGET, minimax_iterations=-1)
 
 
 def test_floor_and_ceiling_bound_the_period(library) -> None:  # type: ignore[no-untyped-def]
@@ -124,6 +163,8 @@ def test_floor_and_ceiling_bound_the_period(library) -> None:  # type: ignore[no
         (lambda: PlannerConfig(objective="speed"), "PlannerConfig.objective"),
         (lambda: PlannerConfig(min_period=-1.0), "PlannerConfig.min_period"),
         (lambda: PlannerConfig(minimax_iterations=-1), "PlannerConfig.minimax_iterations"),
+        (lambda: PlannerConfig(time_torque_margin=0.0), "PlannerConfig.time_torque_margin"),
+        (lambda: PlannerConfig(time_torque_margin=1.2), "PlannerConfig.time_torque_margin"),
         (lambda: select_plan("peak", np.ones((1, 3)), 1.0, 0.01, 1.0), "objective"),
         (lambda: library_cache_key(1.5, 8, 60, "quick"), "objective"),
     ],
@@ -181,4 +222,4 @@ def test_a_larger_basis_starts_from_the_padded_library(library) -> None:  # type
     long = _rollout(PARAMS, starts[0], 1.0, 100)
     np.testing.assert_allclose(short[1], long[1], rtol=1e-12, atol=1e-9)
     plan = planner.plan(X0, TARGET)
-    assert plan.success and plan.coefficients.size == 10 and plan.peak_torque <= 0.9 * 5.0 + 1e-9
+    assert plan.success and plan.coefficients.size == 10 and plan.peak_torque <= 0.95 * 5.0 + 1e-9

@@ -38,6 +38,22 @@ largest of the hold tolerance, the filter's 3-sigma speed and two resolutions pe
 For exact state the resolution is zero and only the hold tolerances count; with an
 encoder the position resolution is at least one count.
 
+**The episode's end** (``horizon_steps``, which ``from_env`` reads). Success is judged
+held to the end, and only a cycle removes the passive joint's residual speed, which a
+hold leaves to drift. So:
+
+- no cycle starts that would end, loop delay included, after the episode (a plan that
+  would is dropped and the final hold begins);
+- with cycles of a known length (the effort objective, or the time objective once an
+  encoder raises its floor to ``period``), the last cycle that fits waits, holding, so
+  that it ends ``LAST_CYCLE_MARGIN`` (0.2 s) before the episode rather than up to a
+  period earlier;
+- in the final hold (no cycle fits any more) joint 1 shares the passive joint's
+  remaining drift, so that both joints end about equally far from the target
+  (``_final_hold_torque``), once the plain hold's predicted final error exceeds
+  ``FINAL_HOLD_FRACTION`` (a quarter) of the tolerance; an arm that settled well inside
+  keeps the plain hold.
+
 **Friction.** With ``identify_friction`` (default) the passive joint's viscous and
 Coulomb friction are fitted with ``H`` from each cycle (``HEstimator(friction=True)``), and
 the next plan and its tracking use them.
@@ -126,8 +142,25 @@ from underactuated2r.model import (
 
 #: Width of the dead band in sensor resolutions (see ``_should_hold``).
 DEAD_BAND_COUNTS = 2.0
+#: Rate (1/s) at which the hold damps joint 1's speed (``_hold_torque``).
+HOLD_DAMPING = 5.0
+#: The final hold balances the passive joint's drift once the plain hold's predicted final error
+#: exceeds this fraction of the success tolerance (``_final_hold_torque``).
+FINAL_HOLD_FRACTION = 0.25
+#: Bandwidth (1/s) of joint 1's critically damped servo in the balanced final hold.
+FINAL_HOLD_BANDWIDTH = 6.0
+#: With cycles of a known length, the last one is timed to end this long (s) before the episode:
+#: long enough for the hold to settle the speeds a cycle leaves under model error (joint 1
+#: damped at 5/s, the passive joint slowed by its friction), short enough that the passive
+#: joint's drift stays small. On development tasks of the combined rig 0.2 s beat 0.05, 0.1 and 0.3 s.
+LAST_CYCLE_MARGIN = 0.2
 #: Legendre terms of the warm-start library that a larger basis of the time objective pads with zeros.
 LIBRARY_BASIS = 8
+#: Minimax descent iterations of a real-time plan made ahead, which must be ready when the running cycle ends.
+#: The descent is most of a plan's work and the time objective's cycles are short: with the planner's 60, the
+#: intermediate-target task of ``tests/test_realtime.py`` starts its next cycle 3 to 5 steps late, while the
+#: iterations beyond 20 shorten a period by about 1 % (under one step).
+AHEAD_MINIMAX_ITERATIONS = 20
 
 __all__ = [
     "SteeringExpert",
@@ -224,8 +257,8 @@ class SteeringExpert(Controller):
             expert holds still instead of starting another cycle.
         brake_time: how long (s) joint 1 is braked after a failed plan before retrying.
         horizon_steps: episode length in control steps, if known (``from_env`` reads the
-            env's time limit). Inside the success tolerance, no cycle is started that
-            could not end before the episode does.
+            env's time limit). No cycle is started that could not end, loop delay
+            included, before the episode does; see "The episode's end" above.
         seed: seed of the planner's multi-starts (reset with every episode).
         realtime: plan incrementally, ``planning_budget`` of work per call (see the module
             docstring); False (default) plans each cycle synchronously at its start.
@@ -240,11 +273,13 @@ class SteeringExpert(Controller):
         encoder_counts: the encoder's counts per turn, if known (default: from its readings).
         identify_friction: fit the passive joint's friction with ``H`` (needs ``identify``).
         objective: ``"time"`` (default): each cycle runs at the shortest period, in whole
-            control steps, whose planned peak torque fits the planner's ``torque_margin``
-            (0.9) times the limit, with the plan of least normalised peak torque;
-            ``"effort"``: the least-effort plan at ``period``, stretched only when the
-            torque needs it. Overrides ``planner_config.objective``. With ``"time"``,
-            ``PlannerConfig(n_basis=10)`` plans shorter cycles still (``docs/expert.md``).
+            control steps, whose planned peak torque fits the planner's
+            ``time_torque_margin`` (0.95) times the limit, with the plan of least normalised
+            peak torque; ``"effort"``: the least-effort plan at ``period``, inside
+            ``torque_margin`` (0.9) times the limit, stretched only when the torque needs it.
+            Overrides ``planner_config.objective``. With ``"time"``,
+            ``PlannerConfig(n_basis=10)`` plans shorter cycles still, at a higher planning
+            cost and a lower success under model mismatch (``docs/expert.md``).
         min_period: the floor (s) of the ``"time"`` objective's period (default: the
             planner config's, 0.1 s); at least ``dt``. Once the front end recognises an
             encoder, the floor rises to ``period`` for the rest of the episode: its
@@ -436,6 +471,8 @@ class SteeringExpert(Controller):
             self.inertia_estimator.reset()
             self.front_end.reset()
         self._encoder_floor = False
+        self._late_plan = False  # a plan would have ended after the episode: the final hold has begun
+        self._balancing = False  # the final hold shares the passive joint's drift with joint 1
         self._cycle_torques: list[float] = []
         self._recording = False
         self._plan: CyclePlan | None = None
@@ -466,6 +503,10 @@ class SteeringExpert(Controller):
             "max_step_work": 0.0,
             "plans_discarded": 0,
             "refine_failures": 0,
+            # Plans that would have ended after the episode, so not started.
+            "late_plans": 0,
+            # When the final hold began to share the passive joint's drift with joint 1 (None: it did not).
+            "balanced_hold_time": None,
         }
 
     # ----------------------------------------------------------------------------------
@@ -549,14 +590,102 @@ class SteeringExpert(Controller):
         if self._should_hold(state, target):
             self._discard_job()
             self.diagnostics["mode"] = "hold"
+            return self._final_hold_torque(state, target)
+        wait = self._last_cycle_wait()
+        if wait > 0 and not self.realtime:
+            self.diagnostics["mode"] = "hold"
             return self._hold_torque(state)
+        if wait > 0 and (self._job is None or self._job.ahead):
+            # The last cycle's plan is made now for the state the hold leads to, and starts then.
+            self._discard_job()
+            self._guard_estimate()
+            self._job = self._new_job(state, target, self.model(), ahead=False, lead=wait)
         if self.realtime:
             return self._start_cycle_realtime(state, target, ended)
         return self._start_cycle(state, target)
 
     def _hold_torque(self, state: FloatArray) -> float:
         # Damp joint 1 only: the passive joint's residual speed can only be removed by a maneuver.
-        return float(torque_for_acceleration(self.model(), state, -5.0 * state[2]))
+        return float(torque_for_acceleration(self.model(), state, -HOLD_DAMPING * state[2]))
+
+    def _remaining_steps(self) -> int | None:
+        """Control steps from the moment this call's torque acts to the episode's end (None: no horizon)."""
+        if self.horizon_steps is None:
+            return None
+        return self.horizon_steps - self.step_count - self.delay_steps
+
+    def _no_cycle_fits(self) -> bool:
+        """Whether no cycle can end before the episode does: the final hold."""
+        remaining = self._remaining_steps()
+        if remaining is None:
+            return False
+        return self._late_plan or remaining < round(self.planner.period / self.dt)
+
+    def _last_cycle_wait(self) -> int:
+        """Steps to hold before the episode's last cycle, so that it ends ``LAST_CYCLE_MARGIN`` before the episode.
+
+        The passive joint drifts at the residual speed a cycle leaves until the episode ends,
+        and only a cycle removes that speed; so the last cycle should end late. That needs
+        the cycles' length in advance: the effort objective's period, or the time
+        objective's once its floor is the period (an encoder's). Zero while another cycle
+        could still follow this one, and for any other period. In real time the last
+        cycle's plan is made at once, for the state ``wait`` steps later (a planning lead).
+        """
+        remaining = self._remaining_steps()
+        known_length = self.objective == "effort" or self.planner.config.min_period >= self.period
+        if remaining is None or not known_length:
+            return 0
+        cycle_steps = round(self.planner.period / self.dt)
+        if remaining >= 2 * cycle_steps:
+            return 0
+        return max(remaining - cycle_steps - round(LAST_CYCLE_MARGIN / self.dt), 0)
+
+    def _ends_in_time(self, plan: CyclePlan) -> bool:
+        """Whether ``plan``, started by this call's torque, ends before the episode does."""
+        remaining = self._remaining_steps()
+        return remaining is None or plan.torques.size <= remaining
+
+    def _hold_late(self, state: FloatArray, target: FloatArray) -> float:
+        """A plan would end after the episode: no cycle starts any more, the final hold begins."""
+        self._late_plan = True
+        self.diagnostics["late_plans"] += 1
+        self.diagnostics["mode"] = "hold"
+        return self._final_hold_torque(state, target)
+
+    def _final_hold_torque(self, state: FloatArray, target: FloatArray) -> float:
+        """The hold; in the final hold, joint 1 also shares the passive joint's drift when it matters.
+
+        Near rest the passive joint obeys ``ddq2 = -a ddq1`` with ``a = 1 + H cos q2`` (its
+        momentum ``dq2 + a dq1`` changes only with friction and terms quadratic in the speeds),
+        so ``Z = e2 + a e1`` moves only with that momentum, whatever joint 1 does: it ends at
+        ``Z_f = Z - (dq2 + a dq1) R`` after the remaining time ``R``. The plain hold stops
+        joint 1 where it is and leaves all of ``Z_f`` to the passive joint; the errors
+        ``e1_f = sign(a) Z_f / (1 + |a|)`` and ``e2_f = Z_f - a e1_f`` share it equally, the
+        least largest final error. Once the plain hold's predicted final error exceeds
+        ``FINAL_HOLD_FRACTION`` of the tolerance, a critically damped servo moves joint 1 to
+        that share for the rest of the episode (recomputed every step from the estimate).
+        An arm that settles well inside the tolerance keeps the plain hold.
+        """
+        remaining = self._remaining_steps()
+        if remaining is None or not self._no_cycle_fits():
+            return self._hold_torque(state)
+        model = self.model()
+        coefficients = model.coefficients()
+        a = 1.0 + coefficients[1] / coefficients[2] * math.cos(state[1])
+        e = joint_errors(state, target)
+        drift = (state[3] + a * state[2]) * max(remaining, 0) * self.dt
+        z_final = float(e[1] + a * e[0] - drift)
+        if not self._balancing:
+            e1_plain = float(e[0] - state[2] / HOLD_DAMPING)
+            plain = max(abs(e1_plain), abs(z_final - a * e1_plain))
+            if plain <= FINAL_HOLD_FRACTION * POS_TOL:
+                return self._hold_torque(state)
+            self._balancing = True
+            self.diagnostics["balanced_hold_time"] = self.step_count * self.dt
+        e1_goal = math.copysign(1.0, a) * z_final / (1.0 + abs(a))
+        k = FINAL_HOLD_BANDWIDTH
+        ddq1 = k * k * (float(e[0]) - e1_goal) - 2.0 * k * state[2]
+        return float(torque_for_acceleration(model, state, ddq1))
 
     def _should_hold(self, state: FloatArray, target: FloatArray) -> bool:
         e = np.abs(joint_errors(state, target))
@@ -572,11 +701,10 @@ class SteeringExpert(Controller):
         )
         if np.all(e <= position_band) and np.all(speed <= speed_band):
             return True
-        # A cycle that cannot end before the episode does would leave the arm mid-maneuver.
-        if self.horizon_steps is not None:
-            cycle_steps = round(self.planner.period / self.dt)
-            if self.step_count + cycle_steps > self.horizon_steps:
-                return True
+        # A cycle that cannot end before the episode does would leave the arm mid-maneuver; its
+        # torques act only after the loop delay.
+        if self._no_cycle_fits():
+            return True
         # Inside the success tolerance, a correction cycle that failed to improve is not repeated:
         # each cycle is a large maneuver, and a model error makes it land no closer.
         if not (np.all(e <= POS_TOL) and np.all(speed <= VEL_TOL)):
@@ -608,6 +736,8 @@ class SteeringExpert(Controller):
         H = self.H_estimate
         model = self.model()
         plan = self.planner.plan(state, target, model=model)
+        if plan.success and not self._ends_in_time(plan):
+            return self._hold_late(state, target)
         record = self._cycle_record(state, target, plan, H)
         if not plan.success:
             return self._plan_failed(state, plan)
@@ -663,7 +793,7 @@ class SteeringExpert(Controller):
         self, state: FloatArray, target: FloatArray, model: ArmParameters, ahead: bool, lead: int = 0
     ) -> _PlanJob:
         work = PlanningWork(self.planning_budget * 1e6)
-        steps = self._job_steps(state, target, model, work, lead)
+        steps = self._job_steps(state, target, model, work, lead, AHEAD_MINIMAX_ITERATIONS if ahead else None)
         return _PlanJob(steps, work, model, self.step_count, ahead, lead)
 
     def _measured_job(self, state: FloatArray, target: FloatArray, lead: int | None = None) -> _PlanJob:
@@ -673,12 +803,20 @@ class SteeringExpert(Controller):
         return self._new_job(state, target, self.model(), ahead=False, lead=lead)
 
     def _job_steps(
-        self, state: FloatArray, target: FloatArray, model: ArmParameters, work: PlanningWork, lead: int
+        self,
+        state: FloatArray,
+        target: FloatArray,
+        model: ArmParameters,
+        work: PlanningWork,
+        lead: int,
+        minimax_iterations: int | None = None,
     ) -> Generator[None, None, tuple[CyclePlan, FloatArray, FloatArray]]:
         """The start state, the plan, its TVLQR gains (in a call with room for them), its sensitivity."""
         if lead:
             state = yield from self._predict_hold(state, lead, model, work)
-        plan = yield from self.planner.plan_steps(state, target, model=model, work=work)
+        plan = yield from self.planner.plan_steps(
+            state, target, model=model, work=work, minimax_iterations=minimax_iterations
+        )
         if not plan.success:
             return plan, np.zeros((0, 4)), np.zeros((4, 0))
         cost = plan.torques.size * (40.0 * self.planner.config.substeps * BLOCK_EVALUATION_NS + RICCATI_STEP_WORK)
@@ -699,7 +837,7 @@ class SteeringExpert(Controller):
         for _ in range(steps):
             if work.exhausted:
                 yield
-            tau = float(torque_for_acceleration(model, x, -5.0 * x[2]))
+            tau = float(torque_for_acceleration(model, x, -HOLD_DAMPING * x[2]))
             tau = min(max(tau, -self.torque_limit), self.torque_limit) if math.isfinite(tau) else 0.0
             x = step(model, x, tau, self.dt, self.planner.config.substeps)
             work.charge(PREDICTION_STEP_WORK)
@@ -752,6 +890,9 @@ class SteeringExpert(Controller):
         if not plan.success:
             self._cycle_record(state, target, plan, job.model.H).update(self._job_record(job, None))
             return self._plan_failed(state, plan)
+        if not self._ends_in_time(plan):
+            self._job = None
+            return self._hold_late(state, target)
         self._guard_estimate()
         model, refined = job.model, None
         if self.refine_iterations and not self._starts_here(job, plan, state):

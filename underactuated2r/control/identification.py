@@ -17,6 +17,13 @@ adds ``-f2 / d`` to ``ddphi`` (``d = I2 + m2 lc2^2``), and integrates to two mor
 ``beta (theta2(t) - theta2(0))``, exact, and ``gamma int_0^t tanh(dtheta2 / v_c) dt``, with
 ``beta = b2 / d`` and ``gamma = coulomb2 / d``. ``HEstimator(friction=True)`` fits
 ``(H, beta, gamma)`` together in the same least squares, so friction never biases ``H``.
+A cycle's friction fit counts only where the cycle shows friction beyond the plan model's:
+the residual of the fit of ``H`` alone (the model's friction taken out) must be
+``friction_significance`` times that of the same fit on the plan's own trajectory, which
+is quadrature error only. A mass mismatch does not enter the passive joint's equation and
+leaves the two alike; fitted anyway, the friction columns absorb the difference of the two
+quadrature errors, about 1e-3 rad/s^2 of ``gamma`` under a ±10 % mismatch, which is none
+of the plant's and would be carried by every later plan.
 The base's angular momentum balance of ``InertiaEstimator`` is untouched by the passive
 joint's friction: it is internal to the arm.
 """
@@ -29,7 +36,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.integrate import cumulative_simpson
 
-from underactuated2r._validate import nonnegative, positive
+from underactuated2r._validate import finite, nonnegative, positive
 
 __all__ = [
     "HEstimator",
@@ -85,6 +92,10 @@ class HEstimator:
             or falls below ``-max_friction / 10``, is rejected.
         friction_prior: ridge weight (in units of ``sum g^2``) pulling the friction towards
             ``nominal_friction`` where a cycle does not tell viscous from Coulomb friction.
+        friction_significance: a cycle's friction fit is used only when the residual of its
+            fit of ``H`` alone is at least this many times that on the plan's trajectory
+            (> 1; see the module docstring); otherwise the cycle informs ``H`` only. Cycles
+            without a plan to compare with always fit the friction.
     """
 
     def __init__(
@@ -98,6 +109,7 @@ class HEstimator:
         coulomb_velocity: float = 0.01,
         max_friction: float = 2.0,
         friction_prior: float = 1e-3,
+        friction_significance: float = 3.0,
     ) -> None:
         positive("nominal H", nominal)
         if not 0 < bounds[0] < 1 < bounds[1]:
@@ -111,7 +123,12 @@ class HEstimator:
         self.coulomb_velocity = positive("coulomb_velocity", coulomb_velocity)
         self.max_friction = positive("max_friction", max_friction)
         self.friction_prior = nonnegative("friction_prior", friction_prior)
+        self.friction_significance = finite(
+            "friction_significance", friction_significance, low=1.0, high=1e6, low_open=True
+        )
         self.fell_back = False
+        #: Whether the last cycle's friction fit counted (plausible and significant; see ``friction_significance``).
+        self.friction_counted = False
         self.reset()
 
     def reset(self) -> None:
@@ -141,7 +158,8 @@ class HEstimator:
 
         ``fell_back`` tells whether this update rejected the cycle and returned to nominal.
         With ``friction``, ``reference_friction`` is the plan model's ``(beta, gamma)``
-        (default ``nominal_friction``) and ``friction_estimate`` is updated too.
+        (default ``nominal_friction``), ``friction_estimate`` is updated too and
+        ``friction_counted`` tells whether this cycle's friction fit counted.
         """
         self.fell_back = False
         if self.friction:
@@ -182,11 +200,14 @@ class HEstimator:
         reference_H: float | None,
         reference_friction: tuple[float, float] | None,
     ) -> float:
+        self.friction_counted = False
+
         def regression(x: ArrayLike) -> tuple[FloatArray, FloatArray]:
             y, g = integral_regressors(x, dt)
             columns = np.column_stack([g, friction_regressors(x, dt, self.coulomb_velocity)])
             return -columns, y
 
+        significant = True
         try:
             G, y = regression(states)
             bias = np.zeros(3)
@@ -194,6 +215,7 @@ class HEstimator:
                 used = np.array([reference_H, *(reference_friction or self.nominal_friction)])
                 Gr, yr = regression(reference_states)
                 bias = self._solve(Gr.T @ Gr, Gr.T @ yr) - used
+                significant = self._friction_significant(G, y, Gr, yr, used[1:])
         except (ValueError, np.linalg.LinAlgError) as exc:
             self.last_fault = f"H identification skipped: {exc}"
             return self.estimate
@@ -211,9 +233,13 @@ class HEstimator:
             self.fell_back = True
             self.last_fault = f"H fit {cycle_fit[0]:.4g} outside [{low:.4g}, {high:.4g}]: back to nominal"
             return self.estimate
-        if np.any(cycle_fit[1:] > self.max_friction) or np.any(cycle_fit[1:] < -0.1 * self.max_friction):
-            # Implausible friction: the cycle still informs H, through a fit without friction.
-            self.last_fault = f"friction fit {cycle_fit[1:]} implausible: cycle used for H only"
+        implausible = np.any(cycle_fit[1:] > self.max_friction) or np.any(cycle_fit[1:] < -0.1 * self.max_friction)
+        self.friction_counted = not implausible and significant
+        if not self.friction_counted:
+            # The cycle still informs H, through a fit without friction. A friction the cycle does not
+            # show is the normal case of a frictionless plant, not a fault.
+            if implausible:
+                self.last_fault = f"friction fit {cycle_fit[1:]} implausible: cycle used for H only"
             gram = gram.copy()
             gram[1:, :] = gram[:, 1:] = 0.0
             cycle_fit = np.array([cycle_fit[0], *self.friction_estimate])
@@ -224,6 +250,28 @@ class HEstimator:
         self.estimate = float(fit[0])
         self.friction_estimate = (max(float(fit[1]), 0.0), max(float(fit[2]), 0.0))
         return self.estimate
+
+    def _friction_significant(
+        self, G: FloatArray, y: FloatArray, Gr: FloatArray, yr: FloatArray, used: FloatArray
+    ) -> bool:
+        """Whether the measured cycle departs from the plan model's friction more than quadrature error explains.
+
+        The fit of ``H`` alone, with the model's friction taken out, leaves on the plan's own
+        trajectory only the quadrature error of the integral form; on the measured one, that
+        error again plus any friction the model lacks. A mass mismatch does not enter the
+        passive joint's equation, so it leaves the two residuals alike.
+        """
+
+        def residual(Gx: FloatArray, yx: FloatArray) -> float:
+            rest = yx - Gx[:, 1:] @ used
+            h = Gx[:, 0]
+            return float(np.linalg.norm(rest - h * (float(h @ rest) / float(h @ h))))
+
+        try:
+            measured, planned = residual(G, y), residual(Gr, yr)
+        except ZeroDivisionError:
+            return False
+        return measured >= self.friction_significance * planned  # False for NaN
 
     def _solve(self, gram: FloatArray, rhs: FloatArray) -> FloatArray:
         """Least squares with a ridge on the friction pulling it to ``nominal_friction``."""

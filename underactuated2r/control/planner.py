@@ -29,7 +29,7 @@ planner solves in normalised time and then picks ``T``. With ``PlannerConfig.obj
 "time"`` (the default) it takes the solution of least normalised peak torque
 (``normalised_peak``), lowers that peak further by minimax descent over the solution set
 (sequential linear programming: the cycle has ``K - 4`` free directions), and runs it at
-the shortest whole number of control steps whose peak fits ``torque_margin`` times the
+the shortest whole number of control steps whose peak fits ``time_torque_margin`` times the
 limit, between a floor (``min_period``) and a ceiling (``max_period_factor`` times the
 default period), re-solved and re-checked at that period (the control-step discretisation
 and friction make the scaling inexact). With ``"effort"`` it keeps the default period,
@@ -149,13 +149,17 @@ class PlannerConfig:
 
     Attributes:
         objective: ``"time"``: each cycle runs at the shortest period (whole control steps,
-            at least ``min_period``) whose planned peak torque fits the margin, with the
-            plan of least normalised peak torque (``normalised_peak``), improved by a
-            minimax descent; ``"effort"``: the default period, stretched only when the
+            at least ``min_period``) whose planned peak torque fits ``time_torque_margin``,
+            with the plan of least normalised peak torque (``normalised_peak``), improved by
+            a minimax descent; ``"effort"``: the default period, stretched only when the
             torque needs it, and the least-effort plan.
         n_basis: number of Legendre terms ``K`` (>= 4: four shooting equations).
         substeps: RK4 substeps per control step of the planning model's discrete flow.
-        torque_margin: plans keep ``peak |tau| <= torque_margin * torque_limit``.
+        torque_margin: plans of the ``"effort"`` objective keep ``peak |tau| <= torque_margin * torque_limit``.
+        time_torque_margin: the same bound for the ``"time"`` objective, whose period is set
+            by it. The tracking loop needs less headroom than 0.1 x the limit: on development
+            seeds 0.95 kept every exact-model and ±10 % mismatch episode successful, 0.97 lost
+            one mismatch task in 20.
         max_period_factor: the period never grows beyond this multiple of the default
             (the ceiling of both objectives).
         min_period: the shortest period (s) of the ``"time"`` objective (the floor).
@@ -168,13 +172,15 @@ class PlannerConfig:
         random_scale: (low, high) of the log-uniform scale of random normalised starts.
         library_candidates: library solutions tried per solve.
         minimax_candidates: ``"time"``: how many of the least-peak solutions the minimax descent improves.
-        minimax_iterations: ``"time"``: descent iterations per candidate (0: select only).
+        minimax_iterations: ``"time"``: descent iterations per candidate (0: select only);
+            60 rather than 20 shortened the median first period by 1 % on development seeds.
     """
 
     objective: str = "time"
     n_basis: int = 8
     substeps: int = 4
     torque_margin: float = 0.9
+    time_torque_margin: float = 0.95
     max_period_factor: float = 4.0
     tolerance: float = 1e-9
     max_iterations: int = 40
@@ -186,13 +192,14 @@ class PlannerConfig:
     library_candidates: int = 6
     min_period: float = 0.1
     minimax_candidates: int = 1
-    minimax_iterations: int = 20
+    minimax_iterations: int = 60
 
     def __post_init__(self) -> None:
         choice("PlannerConfig.objective", self.objective, OBJECTIVES)
         integer("PlannerConfig.n_basis", self.n_basis, low=4, high=16)
         integer("PlannerConfig.substeps", self.substeps, low=1, high=1000)
         finite("PlannerConfig.torque_margin", self.torque_margin, low=0.0, high=1.0, low_open=True)
+        finite("PlannerConfig.time_torque_margin", self.time_torque_margin, low=0.0, high=1.0, low_open=True)
         finite("PlannerConfig.max_period_factor", self.max_period_factor, low=1.0)
         finite("PlannerConfig.min_period", self.min_period, low=0.0, high=100.0, low_open=True)
         integer("PlannerConfig.minimax_candidates", self.minimax_candidates, low=1, high=100)
@@ -660,13 +667,15 @@ class CyclePlanner:
         H: float | None = None,
         previous: FloatArray | None = None,
         model: ArmParameters | None = None,
+        minimax_iterations: int | None = None,
     ) -> CyclePlan:
         """Solve one cycle from ``state`` (4,) towards ``target`` (2,). Never raises on a hard problem.
 
-        ``H`` overrides the model's passive-joint constant; ``model`` replaces the model.
+        ``H`` overrides the model's passive-joint constant; ``model`` replaces the model;
+        ``minimax_iterations`` the config's (see ``plan_steps``).
         """
         started = time.perf_counter()
-        plan = run_to_end(self.plan_steps(state, target, H, previous, model))
+        plan = run_to_end(self.plan_steps(state, target, H, previous, model, minimax_iterations=minimax_iterations))
         plan.solve_time = time.perf_counter() - started
         return plan
 
@@ -678,26 +687,31 @@ class CyclePlanner:
         previous: FloatArray | None = None,
         model: ArmParameters | None = None,
         work: PlanningWork | None = None,
+        minimax_iterations: int | None = None,
     ) -> Generator[None, None, CyclePlan]:
         """``plan`` as a resumable computation: it pauses whenever ``work``'s call budget is spent.
 
         Drive it with ``next`` after ``work.start_call()`` until it returns the plan
         (``StopIteration.value``). With the same budgets and the same random generator
         state it returns exactly ``plan``'s result; ``solve_time`` is left to the caller.
+        ``minimax_iterations`` replaces the config's for this plan (a caller with a
+        deadline, such as a plan made ahead of its cycle, spends less on the descent).
         """
         work = work or PlanningWork()
+        if minimax_iterations is not None:
+            minimax_iterations = integer("minimax_iterations", minimax_iterations, low=0, high=1000)
         x0 = np.asarray(state, dtype=np.float64).reshape(4)
         if model is None:
             model = self.params if H is None or H == self.params.H else with_H(self.params, H)
         goal = self.goal(x0, np.asarray(target, dtype=np.float64))
-        plan = yield from self._solve(model, x0, goal, previous, work)
+        plan = yield from self._solve(model, x0, goal, previous, work, minimax_iterations)
         if not plan.success:
             # Intermediate targets: part of the way first (continuation over the error), then the rest next cycle.
             for fraction in (0.5, 0.25):
                 via = x0.copy()
                 via[2:] = 0.0
                 via[:2] += fraction * (goal[:2] - x0[:2])
-                trial = yield from self._solve(model, x0, via, None, work)
+                trial = yield from self._solve(model, x0, via, None, work, minimax_iterations)
                 trial.candidates += plan.candidates
                 if trial.success:
                     trial.via, trial.reason = True, f"intermediate target at {fraction:.2f} of the error"
@@ -825,14 +839,26 @@ class CyclePlanner:
         return a2[good], n2[good], states, torques, its + its2
 
     def _solve(
-        self, model: ArmParameters, x0: FloatArray, goal: FloatArray, previous: FloatArray | None, work: PlanningWork
+        self,
+        model: ArmParameters,
+        x0: FloatArray,
+        goal: FloatArray,
+        previous: FloatArray | None,
+        work: PlanningWork,
+        minimax_iterations: int | None = None,
     ) -> Generator[None, None, CyclePlan]:
         if self.config.objective == "time":
-            return (yield from self._solve_time(model, x0, goal, previous, work))
+            return (yield from self._solve_time(model, x0, goal, previous, work, minimax_iterations))
         return (yield from self._solve_effort(model, x0, goal, previous, work))
 
     def _solve_time(
-        self, model: ArmParameters, x0: FloatArray, goal: FloatArray, previous: FloatArray | None, work: PlanningWork
+        self,
+        model: ArmParameters,
+        x0: FloatArray,
+        goal: FloatArray,
+        previous: FloatArray | None,
+        work: PlanningWork,
+        minimax_iterations: int | None = None,
     ) -> Generator[None, None, CyclePlan]:
         """The least-normalised-peak solution, improved by minimax descent, at the shortest period that fits.
 
@@ -843,7 +869,7 @@ class CyclePlanner:
         period whose re-solved peak is over the margin grows and is solved again.
         """
         cfg = self.config
-        limit = cfg.torque_margin * self.torque_limit
+        limit = cfg.time_torque_margin * self.torque_limit
         reference = self.period
         total_candidates, total_iterations = 0, 0
         for starts in (self._starts(x0, goal, previous, model.H), self._random(cfg.n_random)):
@@ -857,7 +883,9 @@ class CyclePlanner:
             exact = ShootingProblem(model, self.dt, cfg.substeps, cfg.n_basis, reference)
             best: tuple[float, FloatArray] | None = None
             for i in np.argsort(normalised_peak(torques, reference))[: cfg.minimax_candidates]:
-                a_i, tau_i, its = yield from self._minimax_steps(exact, x0, goal, a[i], states[i], torques[i], work)
+                a_i, tau_i, its = yield from self._minimax_steps(
+                    exact, x0, goal, a[i], states[i], torques[i], work, minimax_iterations
+                )
                 total_iterations += its
                 peak = float(normalised_peak(tau_i[None], reference)[0])
                 if best is None or peak < best[0]:
@@ -927,6 +955,7 @@ class CyclePlanner:
         states: FloatArray,
         torques: FloatArray,
         work: PlanningWork,
+        max_iterations: int | None = None,
     ) -> Generator[None, None, tuple[FloatArray, FloatArray, int]]:
         """Lower the peak torque of the solution ``a`` while keeping it a solution (sequential linear programming).
 
@@ -934,7 +963,8 @@ class CyclePlanner:
         differences (one batched rollout), takes the step of least linearised peak that also
         cancels the linearised residual, inside a trust region, and brings it back onto the
         solution set with a few chord Gauss-Newton iterations. A step is kept when the peak
-        falls by at least a tenth of what the linearisation promised. Returns the
+        falls by at least a tenth of what the linearisation promised. At most
+        ``max_iterations`` iterations (default ``minimax_iterations``). Returns the
         coefficients, their torques and the iterations run.
         """
         cfg = self.config
@@ -946,7 +976,8 @@ class CyclePlanner:
         radius = 0.1 * (1.0 + float(np.max(np.abs(a))))
         weights = np.full(tau.size, 1.0 / tau.size)
         iterations = 0
-        for iterations in range(1, cfg.minimax_iterations + 1):  # noqa: B007
+        limit = cfg.minimax_iterations if max_iterations is None else max_iterations
+        for iterations in range(1, limit + 1):  # noqa: B007
             h = 1e-6 * (1.0 + float(np.max(np.abs(a))))
             if work.exhausted:
                 yield
