@@ -1,4 +1,4 @@
-"""Learned loop steering: a cycle-level SB3 policy shaped as a loop plus a gain, fitted locally, then trained through the cycle.
+"""Learned loop steering: a cycle-level SB3 policy shaped as a loop plus a gain, fitted locally, then cloned with DAgger.
 
     python baselines/loop_steering.py --seeds 0 1 2 3 4     # baselines/models/loop_cycle/seed<k>
     python baselines/loop_steering.py --quick               # smoke sizes, into a scratch folder
@@ -6,24 +6,30 @@
 The env is ``Underactuated2RCycle-v0`` with ``LOOP_ENV_KWARGS`` (``joint1_to_target=True``,
 three joint-1 landing corrections, a 1.25 s period). The policy is
 ``underactuated2r.evaluation.loop_policy.LoopSteeringPolicy``: ``v = L(theta2) + G(theta2)
-@ eps + R(features)``.
+@ eps + R(eps, theta2)``.
 
-1. **Loops and gains.** At target angles drawn from the task distribution, the loop of the
-   family of ``baselines/loop_labels.py`` (polished at that angle) and the least-norm first-order
-   change of the loop that cancels a start error ``eps``: ``G = -pinv(J_v) J_eps``, with
-   ``J_v`` and ``J_eps`` the forward-difference Jacobians of the passive joint's end state.
-2. **Local fit.** ``L`` and ``G`` are regressed on them. ``R`` stays zero: with the local part
-   alone, iterating cycles converges quadratically from small errors.
+1. **Loops and gains.** At Chebyshev points of each piece of ``|theta2|``, the loop of the
+   family of ``baselines/loop_labels.py`` (polished at that angle) and the least-norm
+   first-order change of the loop that cancels a start error ``eps``: ``G = -pinv(J_v)
+   J_eps``, with ``J_v`` and ``J_eps`` the forward-difference Jacobians of the passive
+   joint's end state.
+2. **Local fit.** ``L`` and ``G`` are fitted by least squares on their Chebyshev basis and
+   checked on loops at other angles. ``R`` is still zero: the local part alone, iterated
+   cycle after cycle, converges quadratically from small errors (``local_check``).
 3. **Cloning the rest.** ``R`` is regressed on what the continuation labels of
    ``baselines/loop_labels.py`` need beyond ``L + G eps``, relative to the error's size.
-4. **Through the cycle.** The analytic policy gradient of ``baselines/cycle_gradient.py``
-   (the same log-distance loss, torque and box penalties, on-policy states) then trains ``R``
-   for the large errors; ``L`` and ``G`` go on learning ten times slower, which sharpens them
-   where it matters: the loop only needs to end at rest, not to be one particular loop.
+4. **DAgger.** Each round runs the policy on fresh training tasks, labels the cycle starts
+   it visits by continuation (the teacher runs at training time only), and clones ``R``
+   again on all the labels so far.
+5. **Through the cycle** (``--iterations N``, off by default): the analytic policy gradient
+   of ``baselines/cycle_gradient.py`` (the same log-distance loss, torque and box penalties,
+   on-policy states) on ``R``, with ``L`` and ``G`` ten times slower. From the DAgger policy
+   it has so far lowered the development success.
 
 Training tasks use generator seeds below 10 000; the learning curve uses
-``random_suite(200, seed=1000)``. Each seed checkpoints and resumes. The folder holds
-``model.zip``, ``config.yml`` (``level: cycle``) and ``evaluations.csv``.
+``random_suite(200, seed=1000)``. Each seed checkpoints the gradient stage and caches its
+labels until it finishes. The folder holds ``model.zip``, ``config.yml`` (``level: cycle``,
+with the fit, the cloning and each DAgger round's development success) and ``evaluations.csv``.
 """
 
 from __future__ import annotations
@@ -60,17 +66,19 @@ class Hyperparameters:
     degree: int = 32
     local_per_piece: int = 400
     residual_arch: tuple[int, ...] = (256, 256)
-    label_tasks: int = 4000
-    bc_iterations: int = 3000
+    label_tasks: int = 8000
+    #: The label tasks' errors shrink by a log-uniform factor down to this one.
+    label_min_scale: float = 0.03
+    bc_iterations: int = 30000
     bc_learning_rate: float = 1e-3
-    bc_batch: int = 512
+    bc_batch: int = 1024
     #: DAgger: rounds of labels at the policy's own cycle starts, tasks run and labels drawn per round.
-    dagger_rounds: int = 4
+    dagger_rounds: int = 2
     dagger_tasks: int = 1000
     dagger_labels: int = 3000
     #: Errors below this size weigh as this size in the cloning loss, which is relative to the error.
     bc_error_floor: float = 0.03
-    iterations: int = 1500
+    iterations: int = 0
     learning_rate: float = 3e-4
     final_learning_rate: float = 2e-5
     #: ``L`` and ``G`` go on learning through the cycle, this much slower than ``R``.
@@ -174,6 +182,7 @@ def clone_residual(model: PPO, cycle: cg.TorchCycle, labels: dict[str, torch.Ten
     observation = cycle.observation(labels["x"], labels["target"])
     with torch.no_grad():
         features, sign = actor.residual_features(observation)
+        gate = actor.residual_gate(observation)
         wanted = sign * (labels["actions"].float() - actor.local(observation))
         size = error_vector(observation, actor.speed_scale, actor.speed_weight).norm(dim=1)
         weight = 1.0 / size.clamp(min=hp.bc_error_floor) ** 2
@@ -184,12 +193,13 @@ def clone_residual(model: PPO, cycle: cg.TorchCycle, labels: dict[str, torch.Ten
         for group in optimizer.param_groups:
             group["lr"] = hp.bc_learning_rate * (1e-2) ** fraction
         index = torch.randint(0, len(wanted), (hp.bc_batch,), generator=generator)
-        loss = (((actor.residual(features[index]) - wanted[index]) ** 2).sum(dim=1) * weight[index]).mean()
+        miss = gate[index] * actor.residual(features[index]) - wanted[index]
+        loss = ((miss**2).sum(dim=1) * weight[index]).mean()
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()
     with torch.no_grad():
-        relative = (actor.residual(features) - wanted).norm(dim=1) * weight.sqrt()
+        relative = (gate * actor.residual(features) - wanted).norm(dim=1) * weight.sqrt()
     return {"labels": len(wanted), "relative_error_median": float(relative.median())}
 
 
@@ -279,7 +289,7 @@ def train(seed: int, output: Path, hp: Hyperparameters, command: str) -> dict[st
         state["fit"].update(local_check(model, cycle, 50 if hp.local_per_piece < 100 else 200))
         print(f"seed {seed}: local fit", state["fit"], flush=True)
         if hp.label_tasks > 0:
-            labels = cg.loop_labels(cycle, hp.label_tasks, seed, hp.min_error_scale, output / "labels.npz")
+            labels = cg.loop_labels(cycle, hp.label_tasks, seed, hp.label_min_scale, output / "labels.npz")
             state["clone"] = clone_residual(model, cycle, labels, hp, seed)
             state["clone"].update(cg.dev_metrics(model, cycle, dev))
             print(f"seed {seed}: residual cloned", state["clone"], flush=True)

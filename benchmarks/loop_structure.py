@@ -16,6 +16,9 @@ The env is ``Underactuated2RCycle-v0`` with ``LOOP_ENV_KWARGS`` of ``baselines/c
 4. **The first order.** At the same tasks' targets, the loop ``L`` and the least-norm gain
    ``G = -pinv(J_v) J_eps``; the one-cycle distance ratio of ``L + G eps`` by error size.
    This is the local part of ``LoopSteeringPolicy`` with exact ``L`` and ``G``.
+5. **The label oracle.** The continuation label solved afresh at every cycle start of 10 s
+   episodes (development seed 4242): a bound on what a policy that imitates these labels
+   can reach, not a policy.
 
 Writes ``benchmarks/results/loop_structure.{md,json}``.
 """
@@ -25,6 +28,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -47,6 +51,8 @@ from underactuated2r.evaluation.loop_policy import BRANCH_SWITCH, error_vector  
 from common import write_results  # noqa: E402
 
 ANALYSIS_SEED = 7777
+#: Development tasks of the label oracle.
+ORACLE_SEED = 4242
 SCALES = (0.001, 0.003, 0.01, 0.03, 0.1)
 SIZE_BINS = ((0.0, 0.01), (0.01, 0.1), (0.1, 0.5), (0.5, 3.0))
 PIECES = ((0.0, 0.5 * math.pi), (0.5 * math.pi, BRANCH_SWITCH), (BRANCH_SWITCH, math.pi))
@@ -213,7 +219,47 @@ def markdown(data: dict[str, Any], command: str) -> str:
             f"| {row['scale']:g} | {row['start_distance_median']:.2g} | {row['ratio_median']:.3g} |"
             f" {row['ratio_p90']:.3g} | {100 * row['below_half']:.0f} % |"
         )
+    o = data["oracle"]
+    lines += [
+        "",
+        "## One-step labels solved at every cycle (a bound, not a policy)",
+        "",
+        f"The continuation label solved afresh at each cycle start of 10 s episodes, on {o['tasks']} rest tasks"
+        f" (development seed {ORACLE_SEED}, median start error {o['start_error_median']:.2f} rad): success"
+        f" **{100 * o['success_0.01rad']:.0f} %** at 0.01 rad, {100 * o['success_0.1rad']:.0f} % at 0.1 rad."
+        f" Valid labels per cycle: {', '.join(f'{100 * v:.0f} %' for v in o['valid_labels_per_cycle'])}."
+        f" The missed tasks started {o['missed_start_error_min']:.2f} rad or more from the target"
+        f" (median {o['missed_start_error_median']:.2f} rad): there the continuation from the loop folds.",
+    ]
     return "\n".join(lines)
+
+
+@torch.no_grad()
+def label_oracle(cycle: cg.TorchCycle, family: ll.LoopFamily, n: int) -> dict[str, Any]:
+    """The continuation label solved afresh at every cycle start of 10 s episodes: what one-step labels can reach.
+
+    It is a solver at decision time, so not a policy: it bounds what a policy that imitates
+    these labels can do. Tasks of the default distribution from rest (development seed).
+    """
+    x, target = cg.tasks_tensor(n, ORACLE_SEED)
+    start_error = cg.wrap(target - x[:, :2]).abs().max(dim=1).values
+    valid_share = []
+    for _ in range(cg.cycles_per_episode(cycle)):
+        v, valid = ll.continuation_labels(cycle, family, x, target)
+        valid_share.append(float(valid.double().mean()))
+        end, _, _ = cycle.run(x, target, v.clamp(-1.0, 1.0).nan_to_num(0.0), substeps=8, exact=True)
+        x = torch.where(torch.isfinite(end).all(dim=1, keepdim=True), end, x)
+    ok = cycle.success(x, target, 0.01, 0.05)
+    missed = start_error[~ok]
+    return {
+        "tasks": n,
+        "success_0.01rad": float(ok.double().mean()),
+        "success_0.1rad": float(cycle.success(x, target, 0.1, 0.2).double().mean()),
+        "valid_labels_per_cycle": valid_share,
+        "missed_start_error_min": float(missed.min()) if len(missed) else math.nan,
+        "missed_start_error_median": float(missed.median()) if len(missed) else math.nan,
+        "start_error_median": float(start_error.median()),
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -232,9 +278,11 @@ def main(argv: list[str] | None = None) -> int:
         "label_tasks": n_labels,
         "labels": labels_summary(cycle, family, n_labels),
         "first_order": first_order(cycle, family, n_states),
+        "oracle": label_oracle(cycle, family, 4 if args.quick else 64),
     }
     command = "python benchmarks/loop_structure.py" + (" --quick" if args.quick else "")
-    write_results("loop_structure", markdown(data, command), data)
+    # a smoke run must not overwrite the published results
+    write_results("loop_structure", markdown(data, command), data, Path(tempfile.gettempdir()) if args.quick else None)
     print(markdown(data, command))
     return 0
 

@@ -21,7 +21,10 @@ The actor has that shape:
   ``local_radius`` in ``G @ eps`` (the first order holds only for small errors).
 - ``R`` is an MLP for the large errors, where ``G @ eps`` is not enough, of the mirrored
   error ``s eps`` and the target's place in its piece (``s`` the sign of ``theta2``), its
-  output times ``s``: odd like ``L``. Its last layer starts at zero.
+  output times ``s``: odd like ``L``. Its last layer starts at zero. It fades inside
+  ``residual_radius``, as ``r^4 / (r^4 + residual_radius^4)`` of ``r = |eps|``, so that the
+  loop and the gain alone finish: the first order converges quadratically there, and any
+  residual left at small errors would set a floor as an error in ``L`` does.
 - Inside ``hold_radius`` (``|eps|``, default 1e-3) the action is zero: a zero action from
   rest holds the arm at rest, and a loop would take it out of the tolerance for a cycle
   to correct an error the tolerance already accepts.
@@ -106,10 +109,11 @@ class LoopActor(nn.Module):
         value_arch: tuple[int, ...] = (64, 64),
         local_radius: float = 0.05,
         hold_radius: float = 1e-3,
+        residual_radius: float = 0.03,
     ) -> None:
         super().__init__()
         self.speed_scale, self.speed_weight, self.degree = speed_scale, speed_weight, degree
-        self.local_radius, self.hold_radius = local_radius, hold_radius
+        self.local_radius, self.hold_radius, self.residual_radius = local_radius, hold_radius, residual_radius
         features = len(PIECES) * (degree + 1)
         self.loop = nn.Linear(features, ACTION_DIM, bias=False)
         self.gain = nn.Linear(features, ACTION_DIM * ERROR_DIM, bias=False)
@@ -147,9 +151,14 @@ class LoopActor(nn.Module):
         eps = error_vector(observation, self.speed_scale, self.speed_weight)
         return torch.cat([sign * eps, one_hot, piece_coordinate(magnitude)[..., None]], dim=-1), sign
 
+    def residual_gate(self, observation: torch.Tensor) -> torch.Tensor:
+        """``r^4 / (r^4 + residual_radius^4)`` of ``r = |eps|``, shape ``(..., 1)``: how much of ``R`` acts."""
+        size = error_vector(observation, self.speed_scale, self.speed_weight).norm(dim=-1, keepdim=True)
+        return size**4 / (size**4 + self.residual_radius**4)
+
     def forward_actor(self, observation: torch.Tensor) -> torch.Tensor:
         features, sign = self.residual_features(observation)
-        action = self.local(observation) + sign * self.residual(features)
+        action = self.local(observation) + self.residual_gate(observation) * sign * self.residual(features)
         hold = error_vector(observation, self.speed_scale, self.speed_weight).norm(dim=-1, keepdim=True)
         return torch.where(hold < self.hold_radius, torch.zeros_like(action), action)
 
