@@ -65,19 +65,21 @@ class Hyperparameters:
     #: Chebyshev degree of ``L`` and ``G`` on each piece, and the fitted loops per piece.
     degree: int = 32
     local_per_piece: int = 400
-    residual_arch: tuple[int, ...] = (256, 256)
-    label_tasks: int = 8000
-    #: The label tasks' errors shrink by a log-uniform factor down to this one.
-    label_min_scale: float = 0.03
+    residual_arch: tuple[int, ...] = (512, 512, 512)
+    #: Label task sets ``(tasks, smallest error scale)``: each task's errors shrink by a log-uniform factor down
+    #: to that scale (1: the task distribution itself).
+    label_sets: tuple[tuple[int, float], ...] = ((8000, 1.0), (4000, 0.03))
+    #: The share of the labels held out to measure the cloning.
+    held_out: float = 0.1
     bc_iterations: int = 30000
     bc_learning_rate: float = 1e-3
     bc_batch: int = 1024
     #: DAgger: rounds of labels at the policy's own cycle starts, tasks run and labels drawn per round.
-    dagger_rounds: int = 2
+    dagger_rounds: int = 0
     dagger_tasks: int = 1000
     dagger_labels: int = 3000
     #: Errors below this size weigh as this size in the cloning loss, which is relative to the error.
-    bc_error_floor: float = 0.03
+    bc_error_floor: float = 0.1
     iterations: int = 0
     learning_rate: float = 3e-4
     final_learning_rate: float = 2e-5
@@ -99,7 +101,7 @@ class Hyperparameters:
 
     @classmethod
     def quick(cls) -> Hyperparameters:
-        return cls(degree=4, local_per_piece=8, label_tasks=8, dagger_rounds=1, dagger_tasks=4, dagger_labels=8, bc_iterations=5, iterations=4, pool=200,
+        return cls(degree=4, local_per_piece=8, label_sets=((8, 1.0), (8, 0.03)), residual_arch=(16, 16), dagger_rounds=1, dagger_tasks=4, dagger_labels=8, bc_iterations=5, iterations=4, pool=200,
                    refresh_every=2, refresh_tasks=8, dev_tasks=4, evaluate_every=2, checkpoint_every=2)  # fmt: skip
 
 
@@ -214,6 +216,35 @@ def _labelled(path: Path, make: Any) -> dict[str, torch.Tensor]:
         return {k: torch.tensor(data[k][keep], dtype=torch.float64) for k in ("x", "target", "actions")}
 
 
+def label_set(cycle: cg.TorchCycle, family: ll.LoopFamily, n: int, scale: float, seed: int, index: int,
+              path: Path) -> dict[str, torch.Tensor]:  # fmt: skip
+    """Continuation labels at ``n`` rest tasks (errors shrunk down to ``scale``), cached in ``path``.
+
+    Generator seed ``LABEL_SEED_BASE + 150 + 100 seed + 20 index``, in [6150, 9100): apart from the other generators.
+    """
+
+    def make() -> tuple[torch.Tensor, ...]:
+        x, target = cg.tasks_tensor(n, cg.LABEL_SEED_BASE + 150 + 100 * seed + 20 * index, scale)
+        parts = [
+            ll.continuation_labels(cycle, family, x[i : i + 1000], target[i : i + 1000]) for i in range(0, n, 1000)
+        ]
+        return x, target, torch.cat([p[0] for p in parts]), torch.cat([p[1] for p in parts])
+
+    return _labelled(path, make)
+
+
+@torch.no_grad()
+def relative_error(model: PPO, cycle: cg.TorchCycle, labels: dict[str, torch.Tensor], hp: Hyperparameters) -> float:
+    """The cloning loss's relative error, median over ``labels``: ``|gate R - wanted| / max(|eps|, bc_error_floor)``."""
+    actor = model.policy.mlp_extractor
+    observation = cycle.observation(labels["x"], labels["target"])
+    features, sign = actor.residual_features(observation)
+    wanted = sign * (labels["actions"].float() - actor.local(observation))
+    size = error_vector(observation, actor.speed_scale, actor.speed_weight).norm(dim=1)
+    miss = (actor.residual_gate(observation) * actor.residual(features) - wanted).norm(dim=1)
+    return float((miss / size.clamp(min=hp.bc_error_floor)).median())
+
+
 def dagger_round(model: PPO, cycle: cg.TorchCycle, family: ll.LoopFamily, hp: Hyperparameters, seed: int,
                  round_index: int, path: Path) -> dict[str, torch.Tensor]:  # fmt: skip
     """Continuation labels at the cycle starts the policy visits on fresh training tasks (DAgger's teacher step).
@@ -288,9 +319,17 @@ def train(seed: int, output: Path, hp: Hyperparameters, command: str) -> dict[st
         state["fit"] = fit_local(model, data, check)
         state["fit"].update(local_check(model, cycle, 50 if hp.local_per_piece < 100 else 200))
         print(f"seed {seed}: local fit", state["fit"], flush=True)
-        if hp.label_tasks > 0:
-            labels = cg.loop_labels(cycle, hp.label_tasks, seed, hp.label_min_scale, output / "labels.npz")
+        if hp.label_sets:
+            sets = [label_set(cycle, family, n, scale, seed, k, output / f"labels{k}.npz")
+                    for k, (n, scale) in enumerate(hp.label_sets)]  # fmt: skip
+            labels = {key: torch.cat([part[key] for part in sets]) for key in sets[0]}
+            order = torch.randperm(len(labels["x"]), generator=torch.Generator().manual_seed(seed))
+            held = int(hp.held_out * len(order))
+            held_out = {key: value[order[:held]] for key, value in labels.items()}
+            labels = {key: value[order[held:]] for key, value in labels.items()}
             state["clone"] = clone_residual(model, cycle, labels, hp, seed)
+            if held:
+                state["clone"]["held_out_relative_error_median"] = relative_error(model, cycle, held_out, hp)
             state["clone"].update(cg.dev_metrics(model, cycle, dev))
             print(f"seed {seed}: residual cloned", state["clone"], flush=True)
             state["dagger"] = []
@@ -389,7 +428,7 @@ def train(seed: int, output: Path, hp: Hyperparameters, command: str) -> dict[st
     }
     (output / "config.yml").write_text(yaml.safe_dump(config, sort_keys=False))
     checkpoint_path.unlink(missing_ok=True)
-    for path in [output / "labels.npz", *output.glob("dagger*.npz")]:
+    for path in [*output.glob("labels*.npz"), *output.glob("dagger*.npz")]:
         path.unlink(missing_ok=True)
     return config
 
