@@ -1,9 +1,9 @@
 """Learned iterative steering: the cycle-gradient agents on the evaluation suite, and the measurements that explain them.
 
-    python benchmarks/learned_steering.py            # every apg_cycle/ and apg_ppo_cycle/ seed of baselines/models
+    python benchmarks/learned_steering.py            # every apg_cycle/, apg_ppo_cycle/ and loop_cycle/ seed
     python benchmarks/learned_steering.py --quick    # 5 tasks, 50 states: a smoke run
 
-1. Every committed ``apg_cycle`` and ``apg_ppo_cycle`` seed, loaded with ``SB3Agent.load`` and run on
+1. Every committed ``apg_cycle``, ``apg_ppo_cycle`` and ``loop_cycle`` seed, loaded with ``SB3Agent.load`` and run on
    ``Underactuated2R-v0`` by ``evaluate_policy`` on ``random_suite(100, seed=10000)``:
    success and median convergence time at the four tolerances of ``baselines/compare.py``.
 2. **One-cycle contraction by error size.** From rest tasks of the default distribution
@@ -49,8 +49,8 @@ from underactuated2r.metrics import convergence_time, inside_tolerance  # noqa: 
 from common import write_results  # noqa: E402
 
 MODELS = ROOT / "baselines" / "models"
-#: The agent rows: the cycle-gradient seeds and their PPO fine-tuned versions.
-AGENT_ROWS = ("apg_cycle", "apg_ppo_cycle")
+#: The agent rows: the cycle-gradient seeds, their PPO fine-tuned versions, and loop steering.
+AGENT_ROWS = ("apg_cycle", "apg_ppo_cycle", "loop_cycle")
 SCALES = (1.0, 0.3, 0.1, 0.03, 0.01)
 ANALYSIS_SEED = 7777
 
@@ -178,10 +178,11 @@ def local_descent(n: int, steps: int) -> dict[str, Any]:
 
 def markdown(data: dict[str, Any], command: str) -> str:
     lines = [
-        "# Learned iterative steering (cycle-level agents trained through the differentiable cycle)",
+        "# Learned iterative steering (cycle-level agents)",
         "",
         f"`{command}`. Agents: `baselines/models/apg_cycle/seed*/` (`python baselines/cycle_gradient.py`) and"
-        " `apg_ppo_cycle/seed*/` (`python baselines/finetune_cycle.py`),",
+        " `apg_ppo_cycle/seed*/` (`python baselines/finetune_cycle.py`) and `loop_cycle/seed*/`"
+        " (`python baselines/loop_steering.py`),",
         f"loaded with `SB3Agent.load` and run on `Underactuated2R-v0` on `random_suite({data['n_tasks']}, "
         f"seed={EVALUATION_SEED})` (10 s).",
         "",
@@ -260,7 +261,7 @@ def markdown(data: dict[str, Any], command: str) -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="5 tasks, 50 states, 20 descent steps (smoke run)")
-    parser.add_argument("--models", type=Path, default=MODELS, help="folder of the apg_cycle/ and apg_ppo_cycle/ rows")
+    parser.add_argument("--models", type=Path, default=MODELS, help="folder of the agent rows' seed folders")
     parser.add_argument("--name", default="learned_steering", help="results file stem")
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
