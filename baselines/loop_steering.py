@@ -200,9 +200,7 @@ def clone_residual(model: PPO, cycle: cg.TorchCycle, labels: dict[str, torch.Ten
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()
-    with torch.no_grad():
-        relative = (gate * actor.residual(features) - wanted).norm(dim=1) * weight.sqrt()
-    return {"labels": len(wanted), "relative_error_median": float(relative.median())}
+    return {"labels": len(wanted), "relative_error_median": relative_error(model, cycle, labels, hp)}
 
 
 def _labelled(path: Path, make: Any) -> dict[str, torch.Tensor]:
