@@ -1,6 +1,7 @@
 """Learned loop steering: a cycle-level SB3 policy shaped as a loop plus a gain, fitted locally, then cloned with DAgger.
 
     python baselines/loop_steering.py --seeds 0 1 2 3 4     # baselines/models/loop_cycle/seed<k>
+    python baselines/loop_steering.py --labels-only --workers 2   # only the shared label sets, 2 processes
     python baselines/loop_steering.py --quick               # smoke sizes, into a scratch folder
 
 The env is ``Underactuated2RCycle-v0`` with ``LOOP_ENV_KWARGS`` (``joint1_to_target=True``,
@@ -26,7 +27,11 @@ three joint-1 landing corrections, a 1.25 s period). The policy is
    on-policy states) on ``R``, with ``L`` and ``G`` ten times slower. From the DAgger policy
    it has so far lowered the development success.
 
-Training tasks use generator seeds below 10 000; the learning curve uses
+The label sets are drawn once (``label_data_seed``) and shared by all training seeds, which
+differ in the network's initialisation, the held-out split, the minibatches and their DAgger
+tasks; they are cached in ``baselines/models/loop_cycle/labels/`` (not committed) with the CPU
+time they took, which ``config.yml`` reports beside the seed's own. Training tasks use
+generator seeds below 10 000; the learning curve uses
 ``random_suite(200, seed=1000)``. Each seed checkpoints the gradient stage and caches its
 labels until it finishes. The folder holds ``model.zip``, ``config.yml`` (``level: cycle``,
 with the fit, the cloning and each DAgger round's development success) and ``evaluations.csv``.
@@ -37,6 +42,8 @@ from __future__ import annotations
 import argparse
 import csv
 import math
+import multiprocessing
+import os
 import sys
 import time
 from dataclasses import asdict, dataclass
@@ -69,15 +76,20 @@ class Hyperparameters:
     #: Label task sets ``(tasks, smallest error scale)``: each task's errors shrink by a log-uniform factor down
     #: to that scale (1: the task distribution itself).
     label_sets: tuple[tuple[int, float], ...] = ((8000, 1.0), (4000, 0.03))
+    #: The label tasks of every training seed are drawn with this data seed (one shared, cached data set, as
+    #: offline benchmarks share theirs); ``None``: each training seed draws its own.
+    label_data_seed: int | None = 0
     #: The share of the labels held out to measure the cloning.
     held_out: float = 0.1
     bc_iterations: int = 30000
     bc_learning_rate: float = 1e-3
     bc_batch: int = 1024
     #: DAgger: rounds of labels at the policy's own cycle starts, tasks run and labels drawn per round.
-    dagger_rounds: int = 0
+    dagger_rounds: int = 1
     dagger_tasks: int = 1000
-    dagger_labels: int = 3000
+    dagger_labels: int = 2000
+    #: Adam steps of each DAgger round's cloning, from the weights so far (the first cloning takes ``bc_iterations``).
+    dagger_iterations: int = 6000
     #: Errors below this size weigh as this size in the cloning loss, which is relative to the error.
     bc_error_floor: float = 0.1
     iterations: int = 0
@@ -101,7 +113,7 @@ class Hyperparameters:
 
     @classmethod
     def quick(cls) -> Hyperparameters:
-        return cls(degree=4, local_per_piece=8, label_sets=((8, 1.0), (8, 0.03)), residual_arch=(16, 16), dagger_rounds=1, dagger_tasks=4, dagger_labels=8, bc_iterations=5, iterations=4, pool=200,
+        return cls(degree=4, local_per_piece=8, label_sets=((8, 1.0), (8, 0.03)), residual_arch=(16, 16), dagger_rounds=1, dagger_tasks=4, dagger_labels=8, dagger_iterations=3, bc_iterations=5, iterations=4, pool=200,
                    refresh_every=2, refresh_tasks=8, dev_tasks=4, evaluate_every=2, checkpoint_every=2)  # fmt: skip
 
 
@@ -173,7 +185,7 @@ def fit_local(model: PPO, data: dict[str, torch.Tensor], check: dict[str, torch.
 
 
 def clone_residual(model: PPO, cycle: cg.TorchCycle, labels: dict[str, torch.Tensor], hp: Hyperparameters,
-                   seed: int) -> dict[str, float]:  # fmt: skip
+                   seed: int, iterations: int | None = None) -> dict[str, float]:  # fmt: skip
     """Regress ``R`` on what the continuation labels need beyond the local part, relative to the error size.
 
     The loss is ``|R - (label - L - G eps)|^2 / max(|eps|, bc_error_floor)^2``: a cycle need only
@@ -190,8 +202,9 @@ def clone_residual(model: PPO, cycle: cg.TorchCycle, labels: dict[str, torch.Ten
         weight = 1.0 / size.clamp(min=hp.bc_error_floor) ** 2
     optimizer = torch.optim.Adam(actor.residual.parameters(), lr=hp.bc_learning_rate)
     generator = torch.Generator().manual_seed(seed)
-    for it in range(hp.bc_iterations):
-        fraction = it / max(1, hp.bc_iterations - 1)
+    iterations = hp.bc_iterations if iterations is None else iterations
+    for it in range(iterations):
+        fraction = it / max(1, iterations - 1)
         for group in optimizer.param_groups:
             group["lr"] = hp.bc_learning_rate * (1e-2) ** fraction
         index = torch.randint(0, len(wanted), (hp.bc_batch,), generator=generator)
@@ -203,32 +216,80 @@ def clone_residual(model: PPO, cycle: cg.TorchCycle, labels: dict[str, torch.Ten
     return {"labels": len(wanted), "relative_error_median": relative_error(model, cycle, labels, hp)}
 
 
+def _cpu_seconds() -> float:
+    """CPU time of this process and of its finished children (the labelling workers)."""
+    t = os.times()
+    return t.user + t.system + t.children_user + t.children_system
+
+
 def _labelled(path: Path, make: Any) -> dict[str, torch.Tensor]:
-    """Labels ``{x, target, actions}`` from ``path``, made by ``make()`` and saved there first (valid ones only)."""
+    """Labels ``{x, target, actions}`` from ``path``, made by ``make()`` and saved there first (valid ones only).
+
+    The file also records the CPU seconds that making it took (``cpu_time_s``, returned as a float).
+    """
     if not path.is_file():
+        start = _cpu_seconds()
         x, target, actions, valid = make()
         path.parent.mkdir(parents=True, exist_ok=True)
-        np.savez_compressed(path, x=x.numpy(), target=target.numpy(), actions=actions.numpy(), valid=valid.numpy())
+        np.savez_compressed(path, x=x.numpy(), target=target.numpy(), actions=actions.numpy(), valid=valid.numpy(),
+                            cpu_time_s=np.float64(_cpu_seconds() - start))  # fmt: skip
     with np.load(path) as data:
         keep = data["valid"]
-        return {k: torch.tensor(data[k][keep], dtype=torch.float64) for k in ("x", "target", "actions")}
+        labels: dict[str, Any] = {
+            k: torch.tensor(data[k][keep], dtype=torch.float64) for k in ("x", "target", "actions")
+        }
+        labels["cpu_time_s"] = float(data["cpu_time_s"]) if "cpu_time_s" in data else math.nan
+        return labels
 
 
-def label_set(cycle: cg.TorchCycle, family: ll.LoopFamily, n: int, scale: float, seed: int, index: int,
-              path: Path) -> dict[str, torch.Tensor]:  # fmt: skip
+_WORKER: dict[str, Any] = {}
+
+
+def _label_chunk(bounds: tuple[int, int]) -> tuple[torch.Tensor, torch.Tensor]:
+    """Continuation labels of one chunk of the states in ``_WORKER`` (a forked worker's share)."""
+    low, high = bounds
+    w = _WORKER
+    return ll.continuation_labels(w["cycle"], w["family"], w["x"][low:high], w["target"][low:high])
+
+
+def continuation(cycle: cg.TorchCycle, family: ll.LoopFamily, x: torch.Tensor, target: torch.Tensor,
+                 workers: int = 1, chunk: int = 1000) -> tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
+    """``ll.continuation_labels`` in chunks of ``chunk`` states over ``workers`` forked processes (the same labels)."""
+    chunks = [(i, min(len(x), i + chunk)) for i in range(0, len(x), chunk)]
+    _WORKER.update(cycle=cycle, family=family, x=x, target=target)
+    try:
+        if workers > 1 and len(chunks) > 1:
+            context = multiprocessing.get_context("fork")
+            with context.Pool(min(workers, len(chunks)), initializer=torch.set_num_threads, initargs=(1,)) as pool:
+                parts = pool.map(_label_chunk, chunks, chunksize=1)
+        else:
+            parts = [_label_chunk(bounds) for bounds in chunks]
+    finally:
+        _WORKER.clear()
+    return torch.cat([p[0] for p in parts]), torch.cat([p[1] for p in parts])
+
+
+def label_set(cycle: cg.TorchCycle, family: ll.LoopFamily, n: int, scale: float, data_seed: int, index: int,
+              path: Path, workers: int = 1) -> dict[str, torch.Tensor]:  # fmt: skip
     """Continuation labels at ``n`` rest tasks (errors shrunk down to ``scale``), cached in ``path``.
 
-    Generator seed ``LABEL_SEED_BASE + 150 + 100 seed + 20 index``, in [6150, 9100): apart from the other generators.
+    Generator seed ``LABEL_SEED_BASE + 150 + 100 data_seed + 20 index``, in [6150, 9100): apart from
+    the other generators.
     """
 
     def make() -> tuple[torch.Tensor, ...]:
-        x, target = cg.tasks_tensor(n, cg.LABEL_SEED_BASE + 150 + 100 * seed + 20 * index, scale)
-        parts = [
-            ll.continuation_labels(cycle, family, x[i : i + 1000], target[i : i + 1000]) for i in range(0, n, 1000)
-        ]
-        return x, target, torch.cat([p[0] for p in parts]), torch.cat([p[1] for p in parts])
+        x, target = cg.tasks_tensor(n, cg.LABEL_SEED_BASE + 150 + 100 * data_seed + 20 * index, scale)
+        return x, target, *continuation(cycle, family, x, target, workers)
 
     return _labelled(path, make)
+
+
+def label_path(root: Path, output: Path, hp: Hyperparameters, index: int) -> Path:
+    """Where label set ``index`` is cached: shared under ``root/labels`` or in the seed's own folder."""
+    if hp.label_data_seed is None:
+        return output / f"labels{index}.npz"
+    n, scale = hp.label_sets[index]
+    return root / "labels" / f"data{hp.label_data_seed}_set{index}_{n}x{scale:g}.npz"
 
 
 @torch.no_grad()
@@ -244,7 +305,7 @@ def relative_error(model: PPO, cycle: cg.TorchCycle, labels: dict[str, torch.Ten
 
 
 def dagger_round(model: PPO, cycle: cg.TorchCycle, family: ll.LoopFamily, hp: Hyperparameters, seed: int,
-                 round_index: int, path: Path) -> dict[str, torch.Tensor]:  # fmt: skip
+                 round_index: int, path: Path, workers: int = 1) -> dict[str, torch.Tensor]:  # fmt: skip
     """Continuation labels at the cycle starts the policy visits on fresh training tasks (DAgger's teacher step).
 
     Starts inside the hold radius need no label; of the rest ``dagger_labels`` are drawn at random.
@@ -260,8 +321,7 @@ def dagger_round(model: PPO, cycle: cg.TorchCycle, family: ll.LoopFamily, hp: Hy
         keep = torch.nonzero(torch.isfinite(size) & (size >= actor.hold_radius)).flatten()
         generator = torch.Generator().manual_seed(DAGGER_SEED_BASE + 100 * seed + round_index)
         keep = keep[torch.randperm(len(keep), generator=generator)[: hp.dagger_labels]]
-        actions, valid = ll.continuation_labels(cycle, family, x[keep], target[keep])
-        return x[keep], target[keep], actions, valid
+        return x[keep], target[keep], *continuation(cycle, family, x[keep], target[keep], workers)
 
     return _labelled(path, make)
 
@@ -277,7 +337,7 @@ def local_check(model: PPO, cycle: cg.TorchCycle, n: int = 200) -> dict[str, flo
     return out
 
 
-def train(seed: int, output: Path, hp: Hyperparameters, command: str) -> dict[str, Any]:
+def train(seed: int, output: Path, hp: Hyperparameters, command: str, workers: int = 1) -> dict[str, Any]:
     finished = output / "config.yml"
     if finished.is_file() and (output / "model.zip").is_file():
         done = yaml.safe_load(finished.read_text())
@@ -318,8 +378,10 @@ def train(seed: int, output: Path, hp: Hyperparameters, command: str) -> dict[st
         state["fit"].update(local_check(model, cycle, 50 if hp.local_per_piece < 100 else 200))
         print(f"seed {seed}: local fit", state["fit"], flush=True)
         if hp.label_sets:
-            sets = [label_set(cycle, family, n, scale, seed, k, output / f"labels{k}.npz")
+            data_seed = seed if hp.label_data_seed is None else hp.label_data_seed
+            sets = [label_set(cycle, family, n, scale, data_seed, k, label_path(output.parent, output, hp, k), workers)
                     for k, (n, scale) in enumerate(hp.label_sets)]  # fmt: skip
+            state["label_cpu_time_s"] = round(sum(part.pop("cpu_time_s") for part in sets), 1)
             labels = {key: torch.cat([part[key] for part in sets]) for key in sets[0]}
             order = torch.randperm(len(labels["x"]), generator=torch.Generator().manual_seed(seed))
             held = int(hp.held_out * len(order))
@@ -332,9 +394,11 @@ def train(seed: int, output: Path, hp: Hyperparameters, command: str) -> dict[st
             print(f"seed {seed}: residual cloned", state["clone"], flush=True)
             state["dagger"] = []
             for k in range(hp.dagger_rounds):
-                visited = dagger_round(model, cycle, family, hp, seed, k, output / f"dagger{k}.npz")
+                visited = dagger_round(model, cycle, family, hp, seed, k, output / f"dagger{k}.npz", workers)
+                visited.pop("cpu_time_s")
                 labels = {key: torch.cat([labels[key], visited[key]]) for key in labels}
-                result = {"round": k + 1, **clone_residual(model, cycle, labels, hp, seed + 1000 * (k + 1))}
+                cloned = clone_residual(model, cycle, labels, hp, seed + 1000 * (k + 1), hp.dagger_iterations)
+                result = {"round": k + 1, "visited_labels": len(visited["x"]), **cloned}
                 result.update(cg.dev_metrics(model, cycle, dev))
                 state["dagger"].append(result)
                 print(f"seed {seed}: DAgger", result, flush=True)
@@ -406,8 +470,9 @@ def train(seed: int, output: Path, hp: Hyperparameters, command: str) -> dict[st
         "env_kwargs": dict(cg.LOOP_ENV_KWARGS),
         "seed": seed,
         "method": (
-            "loop steering: loop and gain networks of the target angle fitted to loops found by continuation,"
-            " then a residual network trained by analytic policy gradient through the cycle on on-policy states"
+            "loop steering: loop and gain layers of the target angle fitted by least squares to loops found by"
+            " continuation; a residual network cloned on continuation labels, then DAgger rounds at the policy's"
+            " own cycle starts; analytic policy gradient through the cycle for `iterations` steps (0: none)"
         ),
         "hyperparams": asdict(hp),
         "local_fit": state.get("fit", {}),
@@ -419,6 +484,8 @@ def train(seed: int, output: Path, hp: Hyperparameters, command: str) -> dict[st
             "env_steps": state["cycles"] * cycle.n,
             "wall_time_s": round(wall, 1),
             "cpu_time_s": round(cpu, 1),
+            "label_cpu_time_s": state.get("label_cpu_time_s"),
+            "label_cpu_time_note": "the shared label sets' CPU time, spent once for all seeds, not in cpu_time_s",
         },
         "final_dev": state["curve"][-1],
         "command": command,
@@ -431,6 +498,17 @@ def train(seed: int, output: Path, hp: Hyperparameters, command: str) -> dict[st
     return config
 
 
+def make_labels(root: Path, hp: Hyperparameters, seed: int, workers: int) -> None:
+    """Make and cache the label sets that training seed ``seed`` uses."""
+    cycle = cg.TorchCycle(Underactuated2RCycleEnv(**cg.LOOP_ENV_KWARGS))
+    family = family_for(cycle, root)
+    data_seed = seed if hp.label_data_seed is None else hp.label_data_seed
+    for k, (n, scale) in enumerate(hp.label_sets):
+        path = label_path(root, root / f"seed{seed}", hp, k)
+        labels = label_set(cycle, family, n, scale, data_seed, k, path, workers)
+        print(f"label set {k}: {len(labels['x'])} of {n} valid in {path}", flush=True)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, nargs="+", default=[0])
@@ -439,8 +517,11 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--output-root", type=Path, default=None)
     parser.add_argument("--iterations", type=int, default=None)
+    parser.add_argument("--workers", type=int, default=1, help="processes that label (the labels do not depend on it)")
+    parser.add_argument("--threads", type=int, default=1, help="torch threads of the cloning (1: one core per run)")
+    parser.add_argument("--labels-only", action="store_true", help="make and cache the shared label sets, then stop")
     args = parser.parse_args(argv)
-    torch.set_num_threads(1)
+    torch.set_num_threads(args.threads)
     hp = Hyperparameters.quick() if args.quick else Hyperparameters()
     if args.iterations is not None:
         hp.iterations = args.iterations
@@ -450,7 +531,10 @@ def main(argv: list[str] | None = None) -> int:
     root = args.output_root or (Path("/tmp/loop_quick") if args.quick else MODELS / "loop_cycle")
     command = ("python baselines/loop_steering.py " + " ".join(sys.argv[1:] if argv is None else argv)).strip()
     for seed in args.seeds:
-        config = train(seed, root / f"seed{seed}", hp, command)
+        if args.labels_only:
+            make_labels(root, hp, seed, args.workers)
+            continue
+        config = train(seed, root / f"seed{seed}", hp, command, args.workers)
         print(f"seed {seed}:", yaml.safe_dump(config["final_dev"]), flush=True)
     return 0
 

@@ -38,6 +38,7 @@ AGENT_NAMES = {
     "dagger_cycle": "DAgger, cycle level",
     "apg_cycle": "gradient through the cycle, cycle level",
     "apg_ppo_cycle": "the same, PPO fine-tuned",
+    "loop_cycle": "loop steering (loop, gain and cloned residual), cycle level",
 }
 
 sys.path.insert(0, str(ROOT / "baselines"))

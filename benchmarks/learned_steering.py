@@ -180,7 +180,7 @@ def markdown(data: dict[str, Any], command: str) -> str:
     lines = [
         "# Learned iterative steering (cycle-level agents)",
         "",
-        f"`{command}`. Agents: `baselines/models/apg_cycle/seed*/` (`python baselines/cycle_gradient.py`) and"
+        f"`{command}`. Agents: `baselines/models/apg_cycle/seed*/` (`python baselines/cycle_gradient.py`),"
         " `apg_ppo_cycle/seed*/` (`python baselines/finetune_cycle.py`) and `loop_cycle/seed*/`"
         " (`python baselines/loop_steering.py`),",
         f"loaded with `SB3Agent.load` and run on `Underactuated2R-v0` on `random_suite({data['n_tasks']}, "

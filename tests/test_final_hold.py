@@ -107,3 +107,19 @@ def test_an_encoder_task_stays_inside_the_tolerance_through_the_final_hold(index
     end = round((last["start_time"] + last["period"]) / env.unwrapped.dt)
     e = joint_errors(states[end:], task.target)
     assert np.all(np.abs(e) <= POS_TOL) and np.all(np.abs(states[end:, 2:]) <= VEL_TOL)
+
+
+def test_the_balanced_share_splits_the_error_equally_and_fades_continuously_through_zero_coupling() -> None:
+    from underactuated2r.control.expert import SHARE_FADE_COUPLING, balanced_share
+
+    z = 0.004
+    for a in (0.3, 1.0, 2.5, -0.4, -1.7):
+        e1 = balanced_share(z, a)
+        assert abs(e1) == pytest.approx(abs(z - a * e1), rel=1e-12)  # |e1| = |e2|: the least largest error
+        assert max(abs(e1), abs(z - a * e1)) < abs(z)  # better than leaving it all to the passive joint
+    # through a = 0 the goal is continuous: no jump between +z and -z as the sign of a flips
+    couplings = np.linspace(-SHARE_FADE_COUPLING, SHARE_FADE_COUPLING, 2001)
+    goals = np.array([balanced_share(z, a) for a in couplings])
+    assert np.max(np.abs(np.diff(goals))) < 1e-5 and balanced_share(z, 0.0) == 0.0
+    # and the largest final error never exceeds the plain hold's |z|
+    assert all(max(abs(g), abs(z - a * g)) <= abs(z) + 1e-15 for g, a in zip(goals, couplings, strict=True))

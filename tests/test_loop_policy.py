@@ -180,3 +180,25 @@ def test_the_actor_is_odd_under_the_mirror_and_holds_still_inside_the_hold_radiu
                                   observation([0.3, 0.8 - outside, 0.0, 0.0], target)]))  # fmt: skip
     held = actor.forward_actor(near)
     assert not held[0].any() and held[1].abs().max() > 1e-4
+
+
+def test_labels_made_by_forked_workers_equal_the_serial_ones_and_record_their_cpu_time(tmp_path: Path) -> None:
+    import cycle_gradient
+    import loop_steering
+    import torch
+
+    from underactuated2r.envs.cycle import Underactuated2RCycleEnv
+
+    cycle = cycle_gradient.TorchCycle(Underactuated2RCycleEnv(**cycle_gradient.LOOP_ENV_KWARGS))
+    family = loop_steering.family_for(cycle, ROOT / "baselines" / "models" / "loop_cycle")
+    x, target = cycle_gradient.tasks_tensor(3, 4321, 0.05)
+    serial = loop_steering.continuation(cycle, family, x, target, workers=1, chunk=2)
+    forked = loop_steering.continuation(cycle, family, x, target, workers=2, chunk=2)
+    assert torch.equal(serial[0], forked[0]) and torch.equal(serial[1], forked[1])
+
+    path = tmp_path / "labels.npz"
+    made = loop_steering._labelled(path, lambda: (x, target, *serial))
+    again = loop_steering._labelled(path, lambda: pytest.fail("a cached label file is made again"))
+    assert made["cpu_time_s"] >= 0.0 and again["cpu_time_s"] == made["cpu_time_s"]
+    assert len(made["x"]) == int(serial[1].sum())
+    np.testing.assert_array_equal(made["actions"].numpy(), serial[0][serial[1]].numpy())

@@ -149,6 +149,8 @@ HOLD_DAMPING = 5.0
 FINAL_HOLD_FRACTION = 0.25
 #: Bandwidth (1/s) of joint 1's critically damped servo in the balanced final hold.
 FINAL_HOLD_BANDWIDTH = 6.0
+#: Below this coupling ``|a|`` the final hold's joint-1 share fades linearly to zero (``balanced_share``).
+SHARE_FADE_COUPLING = 0.25
 #: With cycles of a known length, the last one is timed to end this long (s) before the episode:
 #: long enough for the hold to settle the speeds a cycle leaves under model error (joint 1
 #: damped at 5/s, the passive joint slowed by its friction), short enough that the passive
@@ -228,6 +230,18 @@ class _PlanJob:
         except StopIteration as stop:
             self.plan, self.gains, self.jacobian = stop.value
         self.wall += time.perf_counter() - started
+
+
+def balanced_share(z_final: float, a: float) -> float:
+    """Joint 1's final error in the balanced hold: ``e1`` with ``e2 = z_final - a e1`` (``a = 1 + H cos q2``).
+
+    For ``|a| >= SHARE_FADE_COUPLING`` it is ``sign(a) z_final / (1 + |a|)``, where ``|e1| = |e2|``,
+    the least largest final error. Nearer ``a = 0`` joint 1 barely moves the passive joint, the
+    sign of ``a`` is uncertain under model error, and the equal share would jump between
+    ``+-z_final`` as it flips: the share fades to zero with ``|a|``, continuous in ``a``.
+    """
+    fade = min(1.0, abs(a) / SHARE_FADE_COUPLING)
+    return math.copysign(fade, a) * z_final / (1.0 + abs(a))
 
 
 class SteeringExpert(Controller):
@@ -682,7 +696,7 @@ class SteeringExpert(Controller):
                 return self._hold_torque(state)
             self._balancing = True
             self.diagnostics["balanced_hold_time"] = self.step_count * self.dt
-        e1_goal = math.copysign(1.0, a) * z_final / (1.0 + abs(a))
+        e1_goal = balanced_share(z_final, a)
         k = FINAL_HOLD_BANDWIDTH
         ddq1 = k * k * (float(e[0]) - e1_goal) - 2.0 * k * state[2]
         return float(torque_for_acceleration(model, state, ddq1))
