@@ -44,7 +44,8 @@ import imitation  # noqa: E402  (baselines/imitation.py: the tolerance table and
 from underactuated2r.envs.cycle import Underactuated2RCycleEnv  # noqa: E402
 from underactuated2r.evaluation import EVALUATION_SEED, evaluate_policy, random_suite  # noqa: E402
 from underactuated2r.evaluation.agents import SB3Agent  # noqa: E402
-from underactuated2r.metrics import convergence_time, inside_tolerance  # noqa: E402
+from underactuated2r.evaluation.loop_policy import BRANCH_SWITCH  # noqa: E402
+from underactuated2r.metrics import convergence_time, inside_tolerance, wrap_angle  # noqa: E402
 
 from common import write_results  # noqa: E402
 
@@ -64,7 +65,10 @@ def evaluation(folder: Path, n: int) -> tuple[dict[str, Any], dict[str, Any]]:
     result = evaluate_policy(
         agent, random_suite(n, EVALUATION_SEED), env_kwargs=agent.env_kwargs, keep_trajectories=True
     )
-    outcomes: dict[str, Any] = {"final_error": [r.metrics.final_error for r in result.records]}
+    outcomes: dict[str, Any] = {
+        "final_error": [r.metrics.final_error for r in result.records],
+        "target_theta2": [abs(float(wrap_angle(r.task.target[1]))) for r in result.records],
+    }
     for pos, vel in compare.TOLERANCES:
         outcomes[f"success_{pos:g}rad"] = [
             float(
@@ -91,6 +95,28 @@ def interquartile_means(per_seed: dict[str, dict[str, Any]], reps: int) -> list[
         for k, name in enumerate(names):
             entry[name] = [float(point[k]), float(low[k]), float(high[k])]
         out.append(entry)
+    return out
+
+
+#: Bands of the target's ``|theta2|`` (rad): the loop family's branches, split at ``pi / 2`` and ``BRANCH_SWITCH``.
+ANGLE_BANDS = ((0.0, 0.5 * math.pi), (0.5 * math.pi, BRANCH_SWITCH), (BRANCH_SWITCH, math.pi))
+
+
+def success_by_angle(per_seed: dict[str, dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per agent row and band of the target's ``|theta2|``: episodes and success at 0.1 and 0.01 rad, over all seeds."""
+    out = []
+    for row in AGENT_ROWS:
+        members = [v for k, v in per_seed.items() if k.split("/")[0] == row]
+        if not members:
+            continue
+        angle = np.concatenate([m["target_theta2"] for m in members])
+        for low, high in ANGLE_BANDS:
+            inside = (angle >= low) & (angle < high)
+            entry: dict[str, Any] = {"agent": row, "band": [low, high], "episodes": int(inside.sum())}
+            for name in ("success_0.1rad", "success_0.01rad"):
+                values = np.concatenate([m[name] for m in members])[inside]
+                entry[name] = float(values.mean()) if values.size else math.nan
+            out.append(entry)
     return out
 
 
@@ -217,6 +243,22 @@ def markdown(data: dict[str, Any], command: str) -> str:
         )
     lines += [
         "",
+        "## Success by the target's passive-joint angle",
+        "",
+        "All seeds' episodes of each agent, by the band of the target's `|theta2|` that holds it: the loop"
+        f" family's branches meet at pi/2 (a singular band) and at `BRANCH_SWITCH` = {BRANCH_SWITCH:g} rad.",
+        "",
+        "| agent | target abs(theta2) (rad) | episodes | success at 0.1 rad | success at 0.01 rad |",
+        "|---|---|---:|---:|---:|",
+    ]
+    for e in data["by_angle"]:
+        low, high = e["band"]
+        lines.append(
+            f"| {e['agent']} | {low:.2f} to {high:.2f} | {e['episodes']} | {e['success_0.1rad']:.0%} "
+            f"| {e['success_0.01rad']:.0%} |"
+        )
+    lines += [
+        "",
         "## One-cycle contraction by error size",
         "",
         f"{data['contraction_states']} rest tasks per size (development seed {ANALYSIS_SEED}), errors times the factor;"
@@ -283,6 +325,7 @@ def main(argv: list[str] | None = None) -> int:
         "episodes": per_seed,
         "bootstrap_reps": reps,
         "iqm": interquartile_means(per_seed, reps),
+        "by_angle": success_by_angle(per_seed),
         "expert": expert_maneuvers(labels),
         "local_descent": local_descent(n_states // 4 if not args.quick else 8, descent),
     }

@@ -202,3 +202,32 @@ def test_labels_made_by_forked_workers_equal_the_serial_ones_and_record_their_cp
     assert made["cpu_time_s"] >= 0.0 and again["cpu_time_s"] == made["cpu_time_s"]
     assert len(made["x"]) == int(serial[1].sum())
     np.testing.assert_array_equal(made["actions"].numpy(), serial[0][serial[1]].numpy())
+
+
+def test_the_learned_steering_report_pools_success_by_the_band_of_the_target_angle() -> None:
+    import math
+
+    benchmarks = str(ROOT / "benchmarks")
+    sys.path.insert(0, benchmarks)  # the script imports its sibling ``common``
+    try:
+        import learned_steering
+    finally:
+        sys.path.remove(benchmarks)
+
+    band_edges = [low for low, _ in learned_steering.ANGLE_BANDS]
+    assert band_edges == sorted(band_edges) and learned_steering.ANGLE_BANDS[-1][1] == pytest.approx(math.pi)
+    per_seed = {
+        "loop_cycle/seed0": {"target_theta2": [0.5, 1.0, 2.0, 2.9], "success_0.1rad": [1.0, 0.0, 1.0, 0.0],
+                             "success_0.01rad": [1.0, 0.0, 0.0, 0.0]},
+        "loop_cycle/seed1": {"target_theta2": [0.7, 2.2, 2.6, 3.0], "success_0.1rad": [1.0, 1.0, 1.0, 1.0],
+                             "success_0.01rad": [1.0, 1.0, 0.0, 1.0]},
+        "apg_cycle/seed0": {"target_theta2": [0.1], "success_0.1rad": [0.0], "success_0.01rad": [0.0]},
+    }  # fmt: skip
+    rows = {(e["agent"], e["band"][0]): e for e in learned_steering.success_by_angle(per_seed)}
+    first, second, third = (rows[("loop_cycle", low)] for low in band_edges)
+    assert (first["episodes"], second["episodes"], third["episodes"]) == (3, 2, 3)
+    assert first["success_0.01rad"] == pytest.approx(2 / 3) and second["success_0.01rad"] == pytest.approx(0.5)
+    assert third["success_0.1rad"] == pytest.approx(2 / 3) and third["success_0.01rad"] == pytest.approx(1 / 3)
+    assert rows[("apg_cycle", 0.0)]["episodes"] == 1 and math.isnan(
+        rows[("apg_cycle", band_edges[1])]["success_0.1rad"]
+    )

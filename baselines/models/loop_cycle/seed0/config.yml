@@ -8,9 +8,10 @@ env_kwargs:
   joint1_to_target: true
   joint1_corrections: 3
 seed: 0
-method: 'loop steering: loop and gain networks of the target angle fitted to loops
-  found by continuation, then a residual network trained by analytic policy gradient
-  through the cycle on on-policy states'
+method: 'loop steering: loop and gain layers of the target angle fitted by least squares
+  to loops found by continuation; a residual network cloned on continuation labels,
+  then DAgger rounds at the policy''s own cycle starts; analytic policy gradient through
+  the cycle for `iterations` steps (0: none)'
 hyperparams:
   degree: 32
   local_per_piece: 400
@@ -23,13 +24,15 @@ hyperparams:
     - 1.0
   - - 4000
     - 0.03
+  label_data_seed: 0
   held_out: 0.1
   bc_iterations: 30000
   bc_learning_rate: 0.001
   bc_batch: 1024
-  dagger_rounds: 0
+  dagger_rounds: 1
   dagger_tasks: 1000
-  dagger_labels: 3000
+  dagger_labels: 2000
+  dagger_iterations: 6000
   bc_error_floor: 0.1
   iterations: 0
   learning_rate: 0.0003
@@ -49,43 +52,56 @@ hyperparams:
   evaluate_every: 250
   checkpoint_every: 250
 local_fit:
-  loop_error_median: 4.645026188258457e-05
-  loop_error_p99: 0.0035471095713276706
-  loop_error_max: 0.005454580688234589
-  gain_relative_rms: 0.0042469619926168755
+  loop_error_median: 4.641645396538721e-05
+  loop_error_p99: 0.003547109172282867
+  loop_error_max: 0.005454558055231183
+  gain_relative_rms: 0.004246962422607437
   local_points: 1196
   check_points: 302
   local_success_0.01: 0.94
   local_success_0.03: 0.875
   local_success_0.1: 0.475
 residual_clone:
-  labels: 8599
-  relative_error_median: 0.017999345436692238
-  held_out_relative_error_median: 0.021196192130446434
-  dev_success_0.35rad: 0.43
-  dev_success_0.1rad: 0.4
-  dev_success_0.05rad: 0.395
-  dev_success_0.01rad: 0.395
-  dev_success_rate: 0.395
-  dev_final_error_median: 0.5394035916945772
-dagger: []
+  labels: 8603
+  relative_error_median: 0.019104022532701492
+  held_out_relative_error_median: 0.021682539954781532
+  dev_success_0.35rad: 0.37
+  dev_success_0.1rad: 0.35
+  dev_success_0.05rad: 0.345
+  dev_success_0.01rad: 0.34
+  dev_success_rate: 0.34
+  dev_final_error_median: 1.44569116679892
+dagger:
+- round: 1
+  visited_labels: 1289
+  labels: 9892
+  relative_error_median: 0.022776279598474503
+  dev_success_0.35rad: 0.505
+  dev_success_0.1rad: 0.46
+  dev_success_0.05rad: 0.425
+  dev_success_0.01rad: 0.385
+  dev_success_rate: 0.385
+  dev_final_error_median: 0.2651279604973562
 budget:
   iterations: 0
-  simulated_cycles: 0
-  env_steps: 0
-  wall_time_s: 1003.3
-  cpu_time_s: 995.6
+  simulated_cycles: 8000
+  env_steps: 1000000
+  wall_time_s: 2381.7
+  cpu_time_s: 2361.2
+  label_cpu_time_s: 1026.8
+  label_cpu_time_note: the shared label sets' CPU time, spent once for all seeds,
+    not in cpu_time_s
 final_dev:
   iteration: 0
   env_steps: 0
   train_loss: .nan
-  dev_success_0.35rad: 0.43
-  dev_success_0.1rad: 0.4
-  dev_success_0.05rad: 0.395
-  dev_success_0.01rad: 0.395
-  dev_success_rate: 0.395
-  dev_final_error_median: 0.5394035916945772
-  wall_time_s: 988.0
-  cpu_time_s: 980.3
-command: python baselines/loop_steering.py --seeds 0 --output-root /work/runs/s9/loop3
-git_commit: 0197b8d0ef94dd2839b5e8cd1afd603c80f69bb0
+  dev_success_0.35rad: 0.505
+  dev_success_0.1rad: 0.46
+  dev_success_0.05rad: 0.425
+  dev_success_0.01rad: 0.385
+  dev_success_rate: 0.385
+  dev_final_error_median: 0.2651279604973562
+  wall_time_s: 2360.9
+  cpu_time_s: 2340.5
+command: python baselines/loop_steering.py --seeds 0 2
+git_commit: 7c3f31c2624b91cecebb76b60b2126bfc34e7775
