@@ -32,8 +32,8 @@ differ in the network's initialisation, the held-out split, the minibatches and 
 tasks; they are cached in ``baselines/models/loop_cycle/labels/`` (not committed) with the CPU
 time they took, which ``config.yml`` reports beside the seed's own. Training tasks use
 generator seeds below 10 000; the learning curve uses
-``random_suite(200, seed=1000)``. Each seed checkpoints the gradient stage and keeps its DAgger
-rounds' labels (``dagger<k>.npz``, not committed), so that more rounds can follow. The folder holds ``model.zip``, ``config.yml`` (``level: cycle``,
+``random_suite(200, seed=1000)``. Each seed checkpoints the gradient stage and caches its DAgger
+rounds' labels until it finishes. The folder holds ``model.zip``, ``config.yml`` (``level: cycle``,
 with the fit, the cloning and each DAgger round's development success) and ``evaluations.csv``.
 """
 
@@ -494,7 +494,7 @@ def train(seed: int, output: Path, hp: Hyperparameters, command: str, workers: i
     }
     (output / "config.yml").write_text(yaml.safe_dump(config, sort_keys=False))
     checkpoint_path.unlink(missing_ok=True)
-    for path in output.glob("labels*.npz"):
+    for path in [*output.glob("labels*.npz"), *output.glob("dagger*.npz")]:
         path.unlink(missing_ok=True)
     return config
 
