@@ -3,6 +3,7 @@
     python baselines/compare.py                 # from the committed models; regenerates table and figures
     python baselines/compare.py --quick         # one task per suite, for a smoke run
     python baselines/compare.py --executor ray  # the episodes on a Ray cluster (--workers N: local processes)
+    python baselines/compare.py --only loop_cycle  # rescore one row; the others are kept from the results file
 
 Every policy runs through ``underactuated2r.evaluation.evaluate_policy`` on identical
 suites: the paper's three cases and ``random_suite(100, seed=10_000)``, whose seeds are
@@ -20,7 +21,10 @@ From the same episodes, each (policy, suite) row reports:
   ``rliable`` (see ``iqm_with_intervals``);
 * the training budget from each agent's ``config.yml``: env steps, wall time and CPU time
   ("not recorded" for folders trained before CPU time was recorded);
-* the number of seeds, flagged when below ``MIN_SEEDS``.
+* the number of seeds, flagged when below ``MIN_SEEDS``;
+* the commit each row was scored at (``scored_at``). With ``--only``, only the named policies
+  are scored again; every other row, its episodes included, is kept from the existing JSON,
+  and the table lists the commits when they differ.
 
 Writes ``benchmarks/results/comparison.{md,csv,json}`` (the JSON keeps every episode's
 final error and tolerance outcomes per policy and seed, so the intervals can be
@@ -32,6 +36,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import json
 import math
 import sys
 from collections.abc import Callable
@@ -55,7 +60,7 @@ from underactuated2r.evaluation.executors import (  # noqa: E402
 from underactuated2r.metrics import convergence_time, inside_tolerance  # noqa: E402
 from underactuated2r.tasks import Task  # noqa: E402
 
-from common import RESULTS, write_results  # noqa: E402  (benchmarks/common.py)
+from common import RESULTS, git_revision, write_results  # noqa: E402  (benchmarks/common.py)
 
 MODELS = ROOT / "baselines" / "models"
 #: (position rad, speed rad/s) tolerances, loosest first (a common robustness-benchmark tolerance), then tighter to the env's.
@@ -101,6 +106,7 @@ COLUMNS = (
     "env_steps",
     "wall_time_s",
     "cpu_time_s",
+    "scored_at",
 )
 
 
@@ -192,11 +198,35 @@ def score(
     row = {"policy": name, "algo": algo, "seed": seed, "suite": suite, **result.summary, **behaviour(result)}
     row.update(tolerance_summary(per_episode))
     row.update(budget_fields(budget))
+    revision = git_revision()
+    row["scored_at"] = revision["commit"] + ("+dirty" if revision["dirty"] else "")
     row["episodes"] = per_episode
     return row
 
 
-def run(quick: bool, executor: Executor = None) -> list[dict[str, Any]]:
+def kept_rows(path: Path, rescored: set[str]) -> list[dict[str, Any]]:
+    """The rows of the results JSON at ``path`` whose policy is not in ``rescored`` (``scored_at`` filled in).
+
+    Rows written before rows recorded their commit take the file's commit.
+    """
+    if not path.is_file():
+        raise ValueError(f"--only needs the earlier results file {path}; run compare.py without --only first")
+    data = json.loads(path.read_text())
+    revision = data.get("machine", {}).get("git", {})
+    fallback = str(revision.get("commit", "unknown")) + ("+dirty" if revision.get("dirty") else "")
+    return [
+        {**row, "scored_at": row.get("scored_at", fallback)} for row in data["rows"] if row["policy"] not in rescored
+    ]
+
+
+def policy_names() -> list[str]:
+    """The row names compare.py scores: the reference policies, then the agent folders' names."""
+    names = [name for name, _, _ in reference_policies()]
+    return names + sorted({algo for algo, _, _ in discover_agents()})
+
+
+def run(quick: bool, executor: Executor = None, only: set[str] | None = None) -> list[dict[str, Any]]:
+    """Score every policy (or, with ``only``, just those) on both suites, one row per (policy, seed, suite)."""
     suites = {"paper": paper_cases(), "random100": random_suite(100, seed=EVALUATION_SEED)}
     if quick:
         suites = {name: tasks[:1] for name, tasks in suites.items()}
@@ -204,8 +234,11 @@ def run(quick: bool, executor: Executor = None) -> list[dict[str, Any]]:
     rows: list[dict[str, Any]] = []
     entries: list[tuple[str, str, int | str, Any, str, dict[str, Any]]] = []
     for name, policy, env_id in reference_policies():
-        entries.append((name, name, "", policy, env_id, {}))
+        if only is None or name in only:
+            entries.append((name, name, "", policy, env_id, {}))
     for algo, seed, folder in discover_agents():
+        if only is not None and algo not in only:
+            continue
         agent = SB3Agent.load(folder)
         entries.append((f"{algo}", algo, seed, agent, agent.env_id, agent.config.get("budget", {})))
     for name, algo, seed, policy, env_id, budget in entries:
@@ -433,6 +466,12 @@ def markdown(rows: list[dict[str, Any]], intervals: list[dict[str, Any]] | None 
                 + " | ".join(cells)
                 + " |"
             )
+    commits = sorted({str(r.get("scored_at", "")) for r in rows} - {""})
+    if len(commits) > 1:
+        lines += ["", "## Commits the rows were scored at", "", "| policy | commits |", "|---|---|"]
+        for policy in dict.fromkeys(str(r["policy"]) for r in rows):
+            at = sorted({str(r.get("scored_at", "")) for r in rows if r["policy"] == policy})
+            lines.append(f"| {policy} | {', '.join(f'`{c[:7]}{c[40:]}`' for c in at)} |")
     return "\n".join(lines)
 
 
@@ -566,10 +605,27 @@ def main(argv: list[str] | None = None) -> int:
         help=f"one task per suite, 100 steps, {QUICK_BOOTSTRAP_REPS} bootstrap resamples (smoke run)",
     )
     parser.add_argument("--name", default="comparison", help="result file stem under benchmarks/results/")
+    parser.add_argument(
+        "--only", nargs="+", default=None, metavar="POLICY",
+        help="score only these rows (reference names or agent folders); keep the others from the results JSON",
+    )  # fmt: skip
     add_executor_arguments(parser)
     args = parser.parse_args(argv)
+    only = None if args.only is None else set(args.only)
+    kept: list[dict[str, Any]] = []
+    if only is not None:
+        unknown = sorted(only - set(policy_names()))
+        if unknown:
+            parser.error(f"--only: unknown policies {unknown}; choose from {policy_names()}")
+        try:
+            kept = kept_rows(RESULTS / f"{args.name}.json", only)
+        except ValueError as error:
+            parser.error(str(error))
     executor = executor_from_options(args.executor, args.workers)
-    rows = run(args.quick, executor)
+    rows = run(args.quick, executor, only)
+    if only is not None:
+        order = policy_names()
+        rows = sorted([*kept, *rows], key=lambda r: order.index(r["policy"]) if r["policy"] in order else len(order))
     RESULTS.mkdir(parents=True, exist_ok=True)
     with (RESULTS / f"{args.name}.csv").open("w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=list(COLUMNS), extrasaction="ignore")

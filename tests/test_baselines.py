@@ -118,6 +118,21 @@ def test_comparison_table_has_the_expected_columns(tmp_path: Path, monkeypatch: 
     compare.plot_learning_curves(tmp_path / "curves.png")
     assert (tmp_path / "curves.png").stat().st_size > 0
 
+    # --only rescores the named rows and keeps every other row, episodes included, from the JSON.
+    kept_before = [r for r in data["rows"] if r["policy"] != "expert"]
+    data["rows"] = [{**r, "scored_at": "0" * 40} if r["policy"] != "expert" else r for r in data["rows"]]
+    (tmp_path / "results" / "table.json").write_text(json.dumps(data))
+    assert compare.main(["--quick", "--name", "table", "--only", "expert"]) == 0
+    again = json.loads((tmp_path / "results" / "table.json").read_text())
+    assert [r for r in again["rows"] if r["policy"] != "expert"] == [{**r, "scored_at": "0" * 40} for r in kept_before]
+    expert_rows = [r for r in again["rows"] if r["policy"] == "expert"]
+    assert len(expert_rows) == 2 and all(r["scored_at"] != "0" * 40 for r in expert_rows)
+    assert "## Commits the rows were scored at" in (tmp_path / "results" / "table.md").read_text()
+    with pytest.raises(SystemExit):
+        compare.main(["--quick", "--name", "table", "--only", "no_such_policy"])
+    with pytest.raises(SystemExit):
+        compare.main(["--quick", "--name", "missing", "--only", "expert"])
+
 
 class ZeroTorque:
     """Applies no torque: an arm at rest in the horizontal plane stays where it starts."""
