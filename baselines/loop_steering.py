@@ -117,6 +117,11 @@ class Hyperparameters:
                    refresh_every=2, refresh_tasks=8, dev_tasks=4, evaluate_every=2, checkpoint_every=2)  # fmt: skip
 
 
+def recorded(hp: Hyperparameters) -> dict[str, Any]:
+    """``hp`` as ``config.yml`` records it (tuples become lists), so a finished run's record compares equal."""
+    return yaml.safe_load(yaml.safe_dump(asdict(hp)))
+
+
 def family_for(cycle: cg.TorchCycle, root: Path) -> ll.LoopFamily:
     """The loop family, cached in ``root/loop_family.pt`` (the same for every seed)."""
     path = root / "loop_family.pt"
@@ -214,6 +219,14 @@ def clone_residual(model: PPO, cycle: cg.TorchCycle, labels: dict[str, torch.Ten
         loss.backward()
         optimizer.step()
     return {"labels": len(wanted), "relative_error_median": relative_error(model, cycle, labels, hp)}
+
+
+def _number(text: str) -> int | float:
+    """A number of an ``evaluations.csv`` cell: an int where it is one, else a float (``nan`` included)."""
+    try:
+        return int(text)
+    except ValueError:
+        return float(text)
 
 
 def _cpu_seconds() -> float:
@@ -337,15 +350,76 @@ def local_check(model: PPO, cycle: cg.TorchCycle, n: int = 200) -> dict[str, flo
     return out
 
 
+def training_labels(cycle: cg.TorchCycle, family: ll.LoopFamily, hp: Hyperparameters, seed: int, output: Path,
+                    workers: int = 1) -> tuple[dict[str, torch.Tensor], dict[str, torch.Tensor], float]:  # fmt: skip
+    """The cloning labels of training seed ``seed``, the held-out share, and the label sets' CPU seconds.
+
+    The split is drawn with the training seed, so a seed sees the same split every time it is trained.
+    """
+    data_seed = seed if hp.label_data_seed is None else hp.label_data_seed
+    sets = [label_set(cycle, family, n, scale, data_seed, k, label_path(output.parent, output, hp, k), workers)
+            for k, (n, scale) in enumerate(hp.label_sets)]  # fmt: skip
+    label_cpu = round(sum(part.pop("cpu_time_s") for part in sets), 1)
+    labels = {key: torch.cat([part[key] for part in sets]) for key in sets[0]}
+    order = torch.randperm(len(labels["x"]), generator=torch.Generator().manual_seed(seed))
+    held = int(hp.held_out * len(order))
+    held_out = {key: value[order[:held]] for key, value in labels.items()}
+    return {key: value[order[held:]] for key, value in labels.items()}, held_out, label_cpu
+
+
+def run_dagger(model: PPO, cycle: cg.TorchCycle, family: ll.LoopFamily, hp: Hyperparameters, seed: int,
+               output: Path, labels: dict[str, torch.Tensor], dev: tuple[torch.Tensor, torch.Tensor],
+               state: dict[str, Any], first: int, workers: int = 1) -> None:  # fmt: skip
+    """DAgger rounds ``first`` .. ``hp.dagger_rounds - 1``, each aggregating its labels into ``labels``.
+
+    ``labels`` must already hold the labels of the rounds before ``first`` (``dagger<k>.npz``, kept
+    in the seed folder, so that a finished seed can take more rounds later and end where a run with
+    that many rounds from the start would).
+    """
+    for k in range(first, hp.dagger_rounds):
+        visited = dagger_round(model, cycle, family, hp, seed, k, output / f"dagger{k}.npz", workers)
+        visited.pop("cpu_time_s")
+        state["cycles"] += hp.dagger_tasks * cg.cycles_per_episode(cycle)  # the round's own episodes
+        for key in labels:
+            labels[key] = torch.cat([labels[key], visited[key]])
+        cloned = clone_residual(model, cycle, labels, hp, seed + 1000 * (k + 1), hp.dagger_iterations)
+        result = {"round": k + 1, "visited_labels": len(visited["x"]), **cloned}
+        result.update(cg.dev_metrics(model, cycle, dev))
+        state["dagger"].append(result)
+        print(f"seed {seed}: DAgger", result, flush=True)
+
+
+def extendable_rounds(done: dict[str, Any] | None, hp: Hyperparameters, output: Path) -> int | None:
+    """The DAgger rounds of the finished run ``done`` if ``hp`` only asks for more of them, else ``None``.
+
+    Only without the policy-gradient phase (``iterations == 0``), which would come after the rounds,
+    and only if every earlier round's labels are still in ``output``.
+    """
+    if done is None or hp.iterations != 0 or not hp.label_sets:
+        return None
+    before = dict(done.get("hyperparams", {}))
+    rounds = before.get("dagger_rounds")
+    if not isinstance(rounds, int) or rounds >= hp.dagger_rounds:
+        return None
+    if {**before, "dagger_rounds": hp.dagger_rounds} != recorded(hp):
+        return None
+    if not all((output / f"dagger{k}.npz").is_file() for k in range(rounds)):
+        return None
+    return rounds
+
+
 def train(seed: int, output: Path, hp: Hyperparameters, command: str, workers: int = 1) -> dict[str, Any]:
+    """Train (or resume, or give more DAgger rounds to) seed ``seed`` into ``output``; returns its ``config.yml``."""
     finished = output / "config.yml"
+    done = None
     if finished.is_file() and (output / "model.zip").is_file():
         done = yaml.safe_load(finished.read_text())
-        if done.get("hyperparams") == asdict(hp):
+        if done.get("hyperparams") == recorded(hp):
             print(f"seed {seed}: already trained in {output}", flush=True)
             return done
+    extend_from = extendable_rounds(done, hp, output)
     torch.manual_seed(seed)
-    wall0, cpu0 = time.perf_counter(), time.process_time()
+    wall0, cpu0 = time.perf_counter(), _cpu_seconds()
     model, env = make_model(seed, hp)
     cycle = cg.TorchCycle(env)
     checkpoint_path = output / "checkpoint.pt"
@@ -368,9 +442,30 @@ def train(seed: int, output: Path, hp: Hyperparameters, command: str, workers: i
         optimizer.load_state_dict(saved["optimizer"])
         pool_x, pool_target, state = saved["pool_x"], saved["pool_target"], saved["state"]
         generator.set_state(saved["generator"])
-        wall0, cpu0 = time.perf_counter() - state["wall"], time.process_time() - state["cpu"]
+        wall0, cpu0 = time.perf_counter() - state["wall"], _cpu_seconds() - state["cpu"]
         print(f"seed {seed}: resumed at iteration {state['iteration']}", flush=True)
+    elif extend_from is not None:
+        assert done is not None
+        model.set_parameters(str(output / "model.zip"), device="cpu")
+        budget = done["budget"]
+        wall0, cpu0 = time.perf_counter() - budget["wall_time_s"], _cpu_seconds() - budget["cpu_time_s"]
+        state.update(fit=done["local_fit"], clone=done["residual_clone"], dagger=list(done["dagger"]),
+                     cycles=budget["simulated_cycles"], label_cpu_time_s=budget["label_cpu_time_s"])  # fmt: skip
+        family = family_for(cycle, output.parent)
+        shared_start = _cpu_seconds()
+        labels, _, _ = training_labels(cycle, family, hp, seed, output, workers)
+        for k in range(extend_from):
+            earlier = _labelled(output / f"dagger{k}.npz", None)
+            earlier.pop("cpu_time_s")
+            labels = {key: torch.cat([labels[key], earlier[key]]) for key in labels}
+        cpu0 += _cpu_seconds() - shared_start  # loading the labels is not training
+        with (output / "evaluations.csv").open(newline="") as handle:
+            state["curve"] = [{key: _number(value) for key, value in row.items()} for row in csv.DictReader(handle)]
+        print(f"seed {seed}: {extend_from} DAgger rounds done; {hp.dagger_rounds - extend_from} more", flush=True)
+        run_dagger(model, cycle, family, hp, seed, output, labels, dev, state, extend_from, workers)
     else:
+        for stale in output.glob("dagger*.npz"):  # made by a run with other hyperparameters
+            stale.unlink()
         family = family_for(cycle, output.parent)
         data = local_data(cycle, family, piece_angles(hp.local_per_piece))
         check = local_data(cycle, family, piece_angles(max(4, hp.local_per_piece // 4) + 1))
@@ -378,34 +473,19 @@ def train(seed: int, output: Path, hp: Hyperparameters, command: str, workers: i
         state["fit"].update(local_check(model, cycle, 50 if hp.local_per_piece < 100 else 200))
         print(f"seed {seed}: local fit", state["fit"], flush=True)
         if hp.label_sets:
-            data_seed = seed if hp.label_data_seed is None else hp.label_data_seed
-            sets = [label_set(cycle, family, n, scale, data_seed, k, label_path(output.parent, output, hp, k), workers)
-                    for k, (n, scale) in enumerate(hp.label_sets)]  # fmt: skip
-            state["label_cpu_time_s"] = round(sum(part.pop("cpu_time_s") for part in sets), 1)
-            labels = {key: torch.cat([part[key] for part in sets]) for key in sets[0]}
-            order = torch.randperm(len(labels["x"]), generator=torch.Generator().manual_seed(seed))
-            held = int(hp.held_out * len(order))
-            held_out = {key: value[order[:held]] for key, value in labels.items()}
-            labels = {key: value[order[held:]] for key, value in labels.items()}
+            shared_start = _cpu_seconds()
+            labels, held_out, state["label_cpu_time_s"] = training_labels(cycle, family, hp, seed, output, workers)
+            cpu0 += _cpu_seconds() - shared_start  # the shared sets' own time is reported apart
             state["clone"] = clone_residual(model, cycle, labels, hp, seed)
-            if held:
+            if held_out["x"].shape[0]:
                 state["clone"]["held_out_relative_error_median"] = relative_error(model, cycle, held_out, hp)
             state["clone"].update(cg.dev_metrics(model, cycle, dev))
             print(f"seed {seed}: residual cloned", state["clone"], flush=True)
             state["dagger"] = []
-            for k in range(hp.dagger_rounds):
-                visited = dagger_round(model, cycle, family, hp, seed, k, output / f"dagger{k}.npz", workers)
-                visited.pop("cpu_time_s")
-                state["cycles"] += hp.dagger_tasks * cg.cycles_per_episode(cycle)  # the round's own episodes
-                labels = {key: torch.cat([labels[key], visited[key]]) for key in labels}
-                cloned = clone_residual(model, cycle, labels, hp, seed + 1000 * (k + 1), hp.dagger_iterations)
-                result = {"round": k + 1, "visited_labels": len(visited["x"]), **cloned}
-                result.update(cg.dev_metrics(model, cycle, dev))
-                state["dagger"].append(result)
-                print(f"seed {seed}: DAgger", result, flush=True)
+            run_dagger(model, cycle, family, hp, seed, output, labels, dev, state, 0, workers)
 
     def clock() -> tuple[float, float]:
-        return time.perf_counter() - wall0, time.process_time() - cpu0
+        return time.perf_counter() - wall0, _cpu_seconds() - cpu0
 
     def record(loss: float) -> None:
         wall, cpu = clock()
@@ -414,7 +494,7 @@ def train(seed: int, output: Path, hp: Hyperparameters, command: str, workers: i
         state["curve"].append(row)
         print(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in row.items()), flush=True)
 
-    if not state["curve"]:
+    if not state["curve"] or extend_from is not None:
         record(math.nan)
     losses: list[float] = []
     while state["iteration"] < hp.iterations:
@@ -475,7 +555,7 @@ def train(seed: int, output: Path, hp: Hyperparameters, command: str, workers: i
             " continuation; a residual network cloned on continuation labels, then DAgger rounds at the policy's"
             " own cycle starts; analytic policy gradient through the cycle for `iterations` steps (0: none)"
         ),
-        "hyperparams": asdict(hp),
+        "hyperparams": recorded(hp),
         "local_fit": state.get("fit", {}),
         "residual_clone": state.get("clone", {}),
         "dagger": state.get("dagger", []),
@@ -494,7 +574,7 @@ def train(seed: int, output: Path, hp: Hyperparameters, command: str, workers: i
     }
     (output / "config.yml").write_text(yaml.safe_dump(config, sort_keys=False))
     checkpoint_path.unlink(missing_ok=True)
-    for path in [*output.glob("labels*.npz"), *output.glob("dagger*.npz")]:
+    for path in output.glob("labels*.npz"):
         path.unlink(missing_ok=True)
     return config
 

@@ -231,3 +231,44 @@ def test_the_learned_steering_report_pools_success_by_the_band_of_the_target_ang
     assert rows[("apg_cycle", 0.0)]["episodes"] == 1 and math.isnan(
         rows[("apg_cycle", band_edges[1])]["success_0.1rad"]
     )
+
+
+def test_more_dagger_rounds_on_a_finished_seed_end_where_a_run_with_them_from_the_start_ends(tmp_path: Path) -> None:
+    import shutil
+    from dataclasses import replace
+
+    import loop_steering
+    import torch
+
+    family = ROOT / "baselines" / "models" / "loop_cycle" / "loop_family.pt"
+    for root in ("extended", "direct"):
+        (tmp_path / root).mkdir()
+        shutil.copy(family, tmp_path / root / "loop_family.pt")
+    one = replace(loop_steering.Hyperparameters.quick(), iterations=0)  # rounds come last only without APG
+    two = replace(one, dagger_rounds=2)
+    assert loop_steering.extendable_rounds(None, replace(two, iterations=4), tmp_path) is None
+    assert loop_steering.extendable_rounds(None, two, tmp_path) is None
+    first = loop_steering.train(0, tmp_path / "extended" / "seed0", one, "test")
+    assert (tmp_path / "extended" / "seed0" / "dagger0.npz").is_file()  # kept, for later rounds
+    assert loop_steering.extendable_rounds(first, two, tmp_path / "extended" / "seed0") == 1
+    assert (
+        loop_steering.extendable_rounds(first, replace(two, bc_iterations=6), tmp_path / "extended" / "seed0") is None
+    )
+    extended = loop_steering.train(0, tmp_path / "extended" / "seed0", two, "test")
+    direct = loop_steering.train(0, tmp_path / "direct" / "seed0", two, "test")
+    assert [r["round"] for r in extended["dagger"]] == [1, 2] == [r["round"] for r in direct["dagger"]]
+    assert extended["budget"]["simulated_cycles"] == direct["budget"]["simulated_cycles"]
+    assert extended["budget"]["simulated_cycles"] > first["budget"]["simulated_cycles"]
+    assert extended["budget"]["cpu_time_s"] >= first["budget"]["cpu_time_s"]
+    models = []
+    for root in ("extended", "direct"):
+        model, _ = loop_steering.make_model(0, two)
+        model.set_parameters(str(tmp_path / root / "seed0" / "model.zip"), device="cpu")
+        models.append(model.policy.state_dict())
+    assert models[0].keys() == models[1].keys()
+    for key in models[0]:
+        torch.testing.assert_close(models[0][key], models[1][key], rtol=0, atol=0, msg=key)
+    saved = (tmp_path / "extended" / "seed0" / "model.zip").stat().st_mtime_ns
+    again = loop_steering.train(0, tmp_path / "extended" / "seed0", two, "test")
+    assert again["dagger"] == extended["dagger"] and again["budget"] == extended["budget"]
+    assert (tmp_path / "extended" / "seed0" / "model.zip").stat().st_mtime_ns == saved  # already trained
