@@ -378,9 +378,12 @@ def episode(model: PPO, cycle: TorchCycle, x: torch.Tensor, target: torch.Tensor
     return {"starts": torch.stack(starts, 1), "final": x, "peak": peak}
 
 
-def dev_metrics(model: PPO, cycle: TorchCycle, dev: tuple[torch.Tensor, torch.Tensor]) -> dict[str, float]:
+def dev_metrics(
+    model: PPO, cycle: TorchCycle, dev: tuple[torch.Tensor, torch.Tensor], substeps: int = 8
+) -> dict[str, float]:
+    """Success at each tolerance and the median final error of exact 10 s episodes on the development tasks."""
     x0, target = dev
-    out = episode(model, cycle, x0, target, substeps=8)
+    out = episode(model, cycle, x0, target, substeps=substeps)
     final = out["final"]
     metrics = {
         f"dev_success_{p:g}rad": float(cycle.success(final, target, p, v).double().mean()) for p, v in TOLERANCES

@@ -79,6 +79,8 @@ class Hyperparameters:
     #: The label tasks of every training seed are drawn with this data seed (one shared, cached data set, as
     #: offline benchmarks share theirs); ``None``: each training seed draws its own.
     label_data_seed: int | None = 0
+    #: Continuation steps from the loop to each label (the last one solves to ``loop_labels.TOLERANCE``).
+    label_steps: int = ll.STEPS
     #: The share of the labels held out to measure the cloning.
     held_out: float = 0.1
     bc_iterations: int = 30000
@@ -108,18 +110,25 @@ class Hyperparameters:
     action_weight: float = 10.0
     grad_clip: float = 1.0
     dev_tasks: int = 200
+    #: Integrator substeps of the development and local checks' exact episodes (they only measure).
+    check_substeps: int = 8
     evaluate_every: int = 250
     checkpoint_every: int = 250
 
     @classmethod
     def quick(cls) -> Hyperparameters:
-        return cls(degree=4, local_per_piece=8, label_sets=((8, 1.0), (8, 0.03)), residual_arch=(16, 16), dagger_rounds=1, dagger_tasks=4, dagger_labels=8, dagger_iterations=3, bc_iterations=5, iterations=4, pool=200,
+        return cls(degree=4, local_per_piece=8, label_sets=((8, 1.0), (8, 0.03)), residual_arch=(16, 16), dagger_rounds=1, dagger_tasks=4, dagger_labels=8, dagger_iterations=3, bc_iterations=5, iterations=4, pool=200, label_steps=2, check_substeps=1,
                    refresh_every=2, refresh_tasks=8, dev_tasks=4, evaluate_every=2, checkpoint_every=2)  # fmt: skip
 
 
 def recorded(hp: Hyperparameters) -> dict[str, Any]:
     """``hp`` as ``config.yml`` records it (tuples become lists), so a finished run's record compares equal."""
     return yaml.safe_load(yaml.safe_dump(asdict(hp)))
+
+
+def with_defaults(before: dict[str, Any]) -> dict[str, Any]:
+    """A recorded ``hyperparams`` with the fields it predates at their defaults (which kept the old behaviour)."""
+    return {**recorded(Hyperparameters()), **before}
 
 
 def family_for(cycle: cg.TorchCycle, root: Path) -> ll.LoopFamily:
@@ -262,14 +271,14 @@ def _label_chunk(bounds: tuple[int, int]) -> tuple[torch.Tensor, torch.Tensor]:
     """Continuation labels of one chunk of the states in ``_WORKER`` (a forked worker's share)."""
     low, high = bounds
     w = _WORKER
-    return ll.continuation_labels(w["cycle"], w["family"], w["x"][low:high], w["target"][low:high])
+    return ll.continuation_labels(w["cycle"], w["family"], w["x"][low:high], w["target"][low:high], w["steps"])
 
 
 def continuation(cycle: cg.TorchCycle, family: ll.LoopFamily, x: torch.Tensor, target: torch.Tensor,
-                 workers: int = 1, chunk: int = 1000) -> tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
+                 workers: int = 1, chunk: int = 1000, steps: int = ll.STEPS) -> tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
     """``ll.continuation_labels`` in chunks of ``chunk`` states over ``workers`` forked processes (the same labels)."""
     chunks = [(i, min(len(x), i + chunk)) for i in range(0, len(x), chunk)]
-    _WORKER.update(cycle=cycle, family=family, x=x, target=target)
+    _WORKER.update(cycle=cycle, family=family, x=x, target=target, steps=steps)
     try:
         if workers > 1 and len(chunks) > 1:
             context = multiprocessing.get_context("fork")
@@ -283,7 +292,7 @@ def continuation(cycle: cg.TorchCycle, family: ll.LoopFamily, x: torch.Tensor, t
 
 
 def label_set(cycle: cg.TorchCycle, family: ll.LoopFamily, n: int, scale: float, data_seed: int, index: int,
-              path: Path, workers: int = 1) -> dict[str, torch.Tensor]:  # fmt: skip
+              path: Path, workers: int = 1, steps: int = ll.STEPS) -> dict[str, torch.Tensor]:  # fmt: skip
     """Continuation labels at ``n`` rest tasks (errors shrunk down to ``scale``), cached in ``path``.
 
     Generator seed ``LABEL_SEED_BASE + 150 + 100 data_seed + 20 index``, in [6150, 9100): apart from
@@ -292,7 +301,7 @@ def label_set(cycle: cg.TorchCycle, family: ll.LoopFamily, n: int, scale: float,
 
     def make() -> tuple[torch.Tensor, ...]:
         x, target = cg.tasks_tensor(n, cg.LABEL_SEED_BASE + 150 + 100 * data_seed + 20 * index, scale)
-        return x, target, *continuation(cycle, family, x, target, workers)
+        return x, target, *continuation(cycle, family, x, target, workers, steps=steps)
 
     return _labelled(path, make)
 
@@ -302,7 +311,8 @@ def label_path(root: Path, output: Path, hp: Hyperparameters, index: int) -> Pat
     if hp.label_data_seed is None:
         return output / f"labels{index}.npz"
     n, scale = hp.label_sets[index]
-    return root / "labels" / f"data{hp.label_data_seed}_set{index}_{n}x{scale:g}.npz"
+    steps = "" if hp.label_steps == ll.STEPS else f"_steps{hp.label_steps}"
+    return root / "labels" / f"data{hp.label_data_seed}_set{index}_{n}x{scale:g}{steps}.npz"
 
 
 @torch.no_grad()
@@ -334,18 +344,18 @@ def dagger_round(model: PPO, cycle: cg.TorchCycle, family: ll.LoopFamily, hp: Hy
         keep = torch.nonzero(torch.isfinite(size) & (size >= actor.hold_radius)).flatten()
         generator = torch.Generator().manual_seed(DAGGER_SEED_BASE + 100 * seed + round_index)
         keep = keep[torch.randperm(len(keep), generator=generator)[: hp.dagger_labels]]
-        return x[keep], target[keep], *continuation(cycle, family, x[keep], target[keep], workers)
+        return x[keep], target[keep], *continuation(cycle, family, x[keep], target[keep], workers, steps=hp.label_steps)
 
     return _labelled(path, make)
 
 
-def local_check(model: PPO, cycle: cg.TorchCycle, n: int = 200) -> dict[str, float]:
+def local_check(model: PPO, cycle: cg.TorchCycle, n: int = 200, substeps: int = 8) -> dict[str, float]:
     """Success at 0.01 rad of 10 s episodes from rest tasks with errors shrunk to 1 %, 3 % and 10 %."""
     out = {}
     for scale in (0.01, 0.03, 0.1):
         x, target = cg.tasks_tensor(n, 7777)
         x[:, :2] = target - scale * cg.wrap(target - x[:, :2])
-        final = cg.episode(model, cycle, x, target, substeps=8)["final"]
+        final = cg.episode(model, cycle, x, target, substeps)["final"]
         out[f"local_success_{scale:g}"] = float(cycle.success(final, target, 0.01, 0.05).double().mean())
     return out
 
@@ -357,8 +367,8 @@ def training_labels(cycle: cg.TorchCycle, family: ll.LoopFamily, hp: Hyperparame
     The split is drawn with the training seed, so a seed sees the same split every time it is trained.
     """
     data_seed = seed if hp.label_data_seed is None else hp.label_data_seed
-    sets = [label_set(cycle, family, n, scale, data_seed, k, label_path(output.parent, output, hp, k), workers)
-            for k, (n, scale) in enumerate(hp.label_sets)]  # fmt: skip
+    sets = [label_set(cycle, family, n, scale, data_seed, k, label_path(output.parent, output, hp, k), workers,
+                      hp.label_steps) for k, (n, scale) in enumerate(hp.label_sets)]  # fmt: skip
     label_cpu = round(sum(part.pop("cpu_time_s") for part in sets), 1)
     labels = {key: torch.cat([part[key] for part in sets]) for key in sets[0]}
     order = torch.randperm(len(labels["x"]), generator=torch.Generator().manual_seed(seed))
@@ -384,7 +394,7 @@ def run_dagger(model: PPO, cycle: cg.TorchCycle, family: ll.LoopFamily, hp: Hype
             labels[key] = torch.cat([labels[key], visited[key]])
         cloned = clone_residual(model, cycle, labels, hp, seed + 1000 * (k + 1), hp.dagger_iterations)
         result = {"round": k + 1, "visited_labels": len(visited["x"]), **cloned}
-        result.update(cg.dev_metrics(model, cycle, dev))
+        result.update(cg.dev_metrics(model, cycle, dev, hp.check_substeps))
         state["dagger"].append(result)
         print(f"seed {seed}: DAgger", result, flush=True)
 
@@ -401,7 +411,7 @@ def extendable_rounds(done: dict[str, Any] | None, hp: Hyperparameters, output: 
     rounds = before.get("dagger_rounds")
     if not isinstance(rounds, int) or rounds >= hp.dagger_rounds:
         return None
-    if {**before, "dagger_rounds": hp.dagger_rounds} != recorded(hp):
+    if {**with_defaults(before), "dagger_rounds": hp.dagger_rounds} != recorded(hp):
         return None
     if not all((output / f"dagger{k}.npz").is_file() for k in range(rounds)):
         return None
@@ -414,7 +424,7 @@ def train(seed: int, output: Path, hp: Hyperparameters, command: str, workers: i
     done = None
     if finished.is_file() and (output / "model.zip").is_file():
         done = yaml.safe_load(finished.read_text())
-        if done.get("hyperparams") == recorded(hp):
+        if with_defaults(done.get("hyperparams", {})) == recorded(hp):
             print(f"seed {seed}: already trained in {output}", flush=True)
             return done
     extend_from = extendable_rounds(done, hp, output)
@@ -470,7 +480,7 @@ def train(seed: int, output: Path, hp: Hyperparameters, command: str, workers: i
         data = local_data(cycle, family, piece_angles(hp.local_per_piece))
         check = local_data(cycle, family, piece_angles(max(4, hp.local_per_piece // 4) + 1))
         state["fit"] = fit_local(model, data, check)
-        state["fit"].update(local_check(model, cycle, 50 if hp.local_per_piece < 100 else 200))
+        state["fit"].update(local_check(model, cycle, 50 if hp.local_per_piece < 100 else 200, hp.check_substeps))
         print(f"seed {seed}: local fit", state["fit"], flush=True)
         if hp.label_sets:
             shared_start = _cpu_seconds()
@@ -479,7 +489,7 @@ def train(seed: int, output: Path, hp: Hyperparameters, command: str, workers: i
             state["clone"] = clone_residual(model, cycle, labels, hp, seed)
             if held_out["x"].shape[0]:
                 state["clone"]["held_out_relative_error_median"] = relative_error(model, cycle, held_out, hp)
-            state["clone"].update(cg.dev_metrics(model, cycle, dev))
+            state["clone"].update(cg.dev_metrics(model, cycle, dev, hp.check_substeps))
             print(f"seed {seed}: residual cloned", state["clone"], flush=True)
             state["dagger"] = []
             run_dagger(model, cycle, family, hp, seed, output, labels, dev, state, 0, workers)
@@ -490,7 +500,7 @@ def train(seed: int, output: Path, hp: Hyperparameters, command: str, workers: i
     def record(loss: float) -> None:
         wall, cpu = clock()
         row = {"iteration": state["iteration"], "env_steps": state["cycles"] * cycle.n, "train_loss": loss,
-               **cg.dev_metrics(model, cycle, dev), "wall_time_s": round(wall, 1), "cpu_time_s": round(cpu, 1)}  # fmt: skip
+               **cg.dev_metrics(model, cycle, dev, hp.check_substeps), "wall_time_s": round(wall, 1), "cpu_time_s": round(cpu, 1)}  # fmt: skip
         state["curve"].append(row)
         print(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in row.items()), flush=True)
 
@@ -586,7 +596,7 @@ def make_labels(root: Path, hp: Hyperparameters, seed: int, workers: int) -> Non
     data_seed = seed if hp.label_data_seed is None else hp.label_data_seed
     for k, (n, scale) in enumerate(hp.label_sets):
         path = label_path(root, root / f"seed{seed}", hp, k)
-        labels = label_set(cycle, family, n, scale, data_seed, k, path, workers)
+        labels = label_set(cycle, family, n, scale, data_seed, k, path, workers, hp.label_steps)
         print(f"label set {k}: {len(labels['x'])} of {n} valid in {path}", flush=True)
 
 

@@ -192,8 +192,8 @@ def test_labels_made_by_forked_workers_equal_the_serial_ones_and_record_their_cp
     cycle = cycle_gradient.TorchCycle(Underactuated2RCycleEnv(**cycle_gradient.LOOP_ENV_KWARGS))
     family = loop_steering.family_for(cycle, ROOT / "baselines" / "models" / "loop_cycle")
     x, target = cycle_gradient.tasks_tensor(3, 4321, 0.05)
-    serial = loop_steering.continuation(cycle, family, x, target, workers=1, chunk=2)
-    forked = loop_steering.continuation(cycle, family, x, target, workers=2, chunk=2)
+    serial = loop_steering.continuation(cycle, family, x, target, workers=1, chunk=2, steps=3)
+    forked = loop_steering.continuation(cycle, family, x, target, workers=2, chunk=2, steps=3)
     assert torch.equal(serial[0], forked[0]) and torch.equal(serial[1], forked[1])
 
     path = tmp_path / "labels.npz"
