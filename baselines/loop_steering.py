@@ -3,6 +3,7 @@
     python baselines/loop_steering.py --seeds 0 1 2 3 4     # baselines/models/loop_cycle/seed<k>
     python baselines/loop_steering.py --labels-only --workers 2   # only the shared label sets, 2 processes
     python baselines/loop_steering.py --quick               # smoke sizes, into a scratch folder
+    python baselines/loop_steering.py --seeds 2 --dagger-rounds 3   # two more DAgger rounds on a finished seed
 
 The env is ``Underactuated2RCycle-v0`` with ``LOOP_ENV_KWARGS`` (``joint1_to_target=True``,
 three joint-1 landing corrections, a 1.25 s period). The policy is
@@ -608,6 +609,12 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--output-root", type=Path, default=None)
     parser.add_argument("--iterations", type=int, default=None)
+    parser.add_argument(
+        "--dagger-rounds",
+        type=int,
+        default=None,
+        help="DAgger rounds (a finished seed with fewer continues from its model)",
+    )
     parser.add_argument("--workers", type=int, default=1, help="processes that label (the labels do not depend on it)")
     parser.add_argument("--threads", type=int, default=1, help="torch threads of the cloning (1: one core per run)")
     parser.add_argument("--labels-only", action="store_true", help="make and cache the shared label sets, then stop")
@@ -616,6 +623,10 @@ def main(argv: list[str] | None = None) -> int:
     hp = Hyperparameters.quick() if args.quick else Hyperparameters()
     if args.iterations is not None:
         hp.iterations = args.iterations
+    if args.dagger_rounds is not None:
+        if args.dagger_rounds < 0:
+            parser.error(f"--dagger-rounds must be >= 0, got {args.dagger_rounds}")
+        hp.dagger_rounds = args.dagger_rounds
     for seed in args.seeds:
         if not 0 <= seed < cg.MAX_SEEDS:
             parser.error(f"seeds must lie in [0, {cg.MAX_SEEDS}), got {seed}")

@@ -126,6 +126,17 @@ def test_a_quick_loop_steering_run_writes_a_folder_that_sb3agent_loads(tmp_path:
     assert isinstance(agent, CycleAgent)
     assert isinstance(agent.model.policy.mlp_extractor, type(loop_steering.make_model(0)[0].policy.mlp_extractor))
 
+    first_round = (folder / "model.zip").read_bytes()
+    assert loop_steering.main(["--quick", "--output-root", str(tmp_path), "--dagger-rounds", "2"]) == 0
+    extended = yaml.safe_load((folder / "config.yml").read_text())
+    assert [r["round"] for r in extended["dagger"]] == [1, 2] and extended["hyperparams"]["dagger_rounds"] == 2
+    assert (
+        extended["dagger"][0] == config["dagger"][0] and extended["dagger"][1]["labels"] > config["dagger"][0]["labels"]
+    )
+    assert (folder / "model.zip").read_bytes() != first_round
+    with pytest.raises(SystemExit):
+        loop_steering.main(["--quick", "--output-root", str(tmp_path), "--dagger-rounds", "-1"])
+
 
 def test_the_piece_basis_is_chebyshev_of_the_angle_within_its_piece() -> None:
     import torch
