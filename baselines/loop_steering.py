@@ -88,7 +88,8 @@ class Hyperparameters:
     bc_learning_rate: float = 1e-3
     bc_batch: int = 1024
     #: DAgger: rounds of labels at the policy's own cycle starts, tasks run and labels drawn per round.
-    dagger_rounds: int = 1
+    #: Three, chosen on the development suite; ``config.yml`` lists its success after each round.
+    dagger_rounds: int = 3
     dagger_tasks: int = 1000
     dagger_labels: int = 2000
     #: Adam steps of each DAgger round's cloning, from the weights so far (the first cloning takes ``bc_iterations``).
