@@ -19,10 +19,11 @@ hyperparams:
   bc_error_floor: 0.1
   bc_iterations: 30000
   bc_learning_rate: 0.001
+  check_substeps: 8
   checkpoint_every: 250
   dagger_iterations: 6000
   dagger_labels: 2000
-  dagger_rounds: 1
+  dagger_rounds: 3
   dagger_tasks: 1000
   degree: 32
   dev_tasks: 200
@@ -38,6 +39,7 @@ hyperparams:
     - 1.0
   - - 4000
     - 0.03
+  label_steps: 10
   learning_rate: 0.0003
   local_learning_rate_ratio: 0.1
   local_per_piece: 400
@@ -82,26 +84,47 @@ dagger:
   dev_success_0.01rad: 0.365
   dev_success_rate: 0.365
   dev_final_error_median: 0.516794218112988
+- round: 2
+  visited_labels: 1422
+  labels: 11333
+  relative_error_median: 0.02330438606441021
+  dev_success_0.35rad: 0.595
+  dev_success_0.1rad: 0.5
+  dev_success_0.05rad: 0.45
+  dev_success_0.01rad: 0.43
+  dev_success_rate: 0.43
+  dev_final_error_median: 0.04502204105529109
+- round: 3
+  visited_labels: 1479
+  labels: 12812
+  relative_error_median: 0.022777587175369263
+  dev_success_0.35rad: 0.695
+  dev_success_0.1rad: 0.685
+  dev_success_0.05rad: 0.645
+  dev_success_0.01rad: 0.61
+  dev_success_rate: 0.61
+  dev_final_error_median: 0.0011014460218183864
 budget:
   iterations: 0
-  simulated_cycles: 8000
-  env_steps: 1000000
-  wall_time_s: 2645.1
-  cpu_time_s: 4099.5
+  simulated_cycles: 24000
+  env_steps: 3000000
+  wall_time_s: 3766.1
+  cpu_time_s: 5114.2
   label_cpu_time_s: 1418.5
   label_cpu_time_note: the shared label sets' CPU time, spent once for all seeds,
     not in cpu_time_s
 final_dev:
   iteration: 0
-  env_steps: 1000000
+  env_steps: 3000000
   train_loss: .nan
-  dev_success_0.35rad: 0.435
-  dev_success_0.1rad: 0.41
-  dev_success_0.05rad: 0.38
-  dev_success_0.01rad: 0.365
-  dev_success_rate: 0.365
-  dev_final_error_median: 0.516794218112988
-  wall_time_s: 2546.0
-  cpu_time_s: 3971.8
-command: python baselines/loop_steering.py --seeds 2 3 4 --threads 2
-git_commit: 970af7805b525b2949de455f977529b5b122cbc1
+  dev_success_0.35rad: 0.695
+  dev_success_0.1rad: 0.685
+  dev_success_0.05rad: 0.645
+  dev_success_0.01rad: 0.61
+  dev_success_rate: 0.61
+  dev_final_error_median: 0.0011014460218183864
+  wall_time_s: 3738.6
+  cpu_time_s: 5086.7
+command: python baselines/loop_steering.py --seeds 2 --output-root /work/runs/s12/loopexp
+  --dagger-rounds 3
+git_commit: 0ed079ca7a6af1ceec61577a156f1902d3df1643
