@@ -19,10 +19,11 @@ hyperparams:
   bc_error_floor: 0.1
   bc_iterations: 30000
   bc_learning_rate: 0.001
+  check_substeps: 8
   checkpoint_every: 250
   dagger_iterations: 6000
   dagger_labels: 2000
-  dagger_rounds: 1
+  dagger_rounds: 3
   dagger_tasks: 1000
   degree: 32
   dev_tasks: 200
@@ -38,6 +39,7 @@ hyperparams:
     - 1.0
   - - 4000
     - 0.03
+  label_steps: 10
   learning_rate: 0.0003
   local_learning_rate_ratio: 0.1
   local_per_piece: 400
@@ -82,26 +84,46 @@ dagger:
   dev_success_0.01rad: 0.38
   dev_success_rate: 0.38
   dev_final_error_median: 0.254219045342546
+- round: 2
+  visited_labels: 1447
+  labels: 11362
+  relative_error_median: 0.022402914240956306
+  dev_success_0.35rad: 0.64
+  dev_success_0.1rad: 0.6
+  dev_success_0.05rad: 0.545
+  dev_success_0.01rad: 0.52
+  dev_success_rate: 0.52
+  dev_final_error_median: 0.004078067864826007
+- round: 3
+  visited_labels: 1444
+  labels: 12806
+  relative_error_median: 0.02098843641579151
+  dev_success_0.35rad: 0.685
+  dev_success_0.1rad: 0.68
+  dev_success_0.05rad: 0.675
+  dev_success_0.01rad: 0.64
+  dev_success_rate: 0.64
+  dev_final_error_median: 0.000802213562798304
 budget:
   iterations: 0
-  simulated_cycles: 8000
-  env_steps: 1000000
-  wall_time_s: 5258.3
-  cpu_time_s: 6417.1
+  simulated_cycles: 24000
+  env_steps: 3000000
+  wall_time_s: 6355.3
+  cpu_time_s: 7509.4
   label_cpu_time_s: 1418.5
   label_cpu_time_note: the shared label sets' CPU time, spent once for all seeds,
     not in cpu_time_s
 final_dev:
   iteration: 0
-  env_steps: 1000000
+  env_steps: 3000000
   train_loss: .nan
-  dev_success_0.35rad: 0.485
-  dev_success_0.1rad: 0.44
-  dev_success_0.05rad: 0.4
-  dev_success_0.01rad: 0.38
-  dev_success_rate: 0.38
-  dev_final_error_median: 0.254219045342546
-  wall_time_s: 5229.6
-  cpu_time_s: 6359.9
-command: python baselines/loop_steering.py --seeds 2 3 4 --threads 2
-git_commit: 5d452b4e5f9c02bb64f02ca03ea083e735c355b6
+  dev_success_0.35rad: 0.685
+  dev_success_0.1rad: 0.68
+  dev_success_0.05rad: 0.675
+  dev_success_0.01rad: 0.64
+  dev_success_rate: 0.64
+  dev_final_error_median: 0.000802213562798304
+  wall_time_s: 6325.5
+  cpu_time_s: 7479.6
+command: python baselines/loop_steering.py --seeds 3 --dagger-rounds 3
+git_commit: 81eb7e90daa9d6c462ff784c7fe93e4b9160d807
