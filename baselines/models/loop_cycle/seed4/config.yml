@@ -23,7 +23,7 @@ hyperparams:
   checkpoint_every: 250
   dagger_iterations: 6000
   dagger_labels: 2000
-  dagger_rounds: 1
+  dagger_rounds: 3
   dagger_tasks: 1000
   degree: 32
   dev_tasks: 200
@@ -84,26 +84,46 @@ dagger:
   dev_success_0.01rad: 0.395
   dev_success_rate: 0.395
   dev_final_error_median: 0.09834711422377697
+- round: 2
+  visited_labels: 1414
+  labels: 11248
+  relative_error_median: 0.024066874757409096
+  dev_success_0.35rad: 0.645
+  dev_success_0.1rad: 0.575
+  dev_success_0.05rad: 0.535
+  dev_success_0.01rad: 0.465
+  dev_success_rate: 0.465
+  dev_final_error_median: 0.016519011746607446
+- round: 3
+  visited_labels: 1496
+  labels: 12744
+  relative_error_median: 0.02285054698586464
+  dev_success_0.35rad: 0.67
+  dev_success_0.1rad: 0.66
+  dev_success_0.05rad: 0.59
+  dev_success_0.01rad: 0.56
+  dev_success_rate: 0.56
+  dev_final_error_median: 0.0014521853287714492
 budget:
   iterations: 0
-  simulated_cycles: 8000
-  env_steps: 1000000
-  wall_time_s: 3832.3
-  cpu_time_s: 2392.1
+  simulated_cycles: 24000
+  env_steps: 3000000
+  wall_time_s: 4983.8
+  cpu_time_s: 3538.4
   label_cpu_time_s: 1418.5
   label_cpu_time_note: the shared label sets' CPU time, spent once for all seeds,
     not in cpu_time_s
 final_dev:
   iteration: 0
-  env_steps: 1000000
+  env_steps: 3000000
   train_loss: .nan
-  dev_success_0.35rad: 0.55
-  dev_success_0.1rad: 0.45
-  dev_success_0.05rad: 0.43
-  dev_success_0.01rad: 0.395
-  dev_success_rate: 0.395
-  dev_final_error_median: 0.09834711422377697
-  wall_time_s: 3757.8
-  cpu_time_s: 2355.4
-command: python baselines/loop_steering.py --seeds 4 --threads 1
-git_commit: c9f15368761950e7242321037975844cf906e303
+  dev_success_0.35rad: 0.67
+  dev_success_0.1rad: 0.66
+  dev_success_0.05rad: 0.59
+  dev_success_0.01rad: 0.56
+  dev_success_rate: 0.56
+  dev_final_error_median: 0.0014521853287714492
+  wall_time_s: 4955.9
+  cpu_time_s: 3510.5
+command: python baselines/loop_steering.py --seeds 4 --dagger-rounds 3
+git_commit: 0c98f4828168f2a3dcfedb643a915eb5012aa9a0
