@@ -3,7 +3,7 @@
     python baselines/loop_steering.py --seeds 0 1 2 3 4     # baselines/models/loop_cycle/seed<k>
     python baselines/loop_steering.py --labels-only --workers 2   # only the shared label sets, 2 processes
     python baselines/loop_steering.py --quick               # smoke sizes, into a scratch folder
-    python baselines/loop_steering.py --seeds 2 --dagger-rounds 3   # two more DAgger rounds on a finished seed
+    python baselines/loop_steering.py --seeds 2 --dagger-rounds 4   # one round more than the default on a finished seed
 
 The env is ``Underactuated2RCycle-v0`` with ``LOOP_ENV_KWARGS`` (``joint1_to_target=True``,
 three joint-1 landing corrections, a 1.25 s period). The policy is
