@@ -2,20 +2,20 @@ algo: ppo
 env_id: Underactuated2R-v0
 env_kwargs: {}
 seed: 2
-n_envs: 8
+n_envs: 64
 hyperparams_file: baselines/hyperparams/ppo.yml
 hyperparams:
-  n_envs: 8
-  n_timesteps: 1000000.0
+  n_envs: 64
+  n_timesteps: 20000000.0
   policy: MlpPolicy
   normalize: '{''norm_obs'': True, ''norm_reward'': True, ''gamma'': 0.995}'
-  n_steps: 512
-  batch_size: 256
+  n_steps: 256
+  batch_size: 4096
   gae_lambda: 0.95
   gamma: 0.995
-  n_epochs: 10
+  n_epochs: 5
   ent_coef: 0.0
-  learning_rate: 0.0003
+  learning_rate: lin_3e-4
   clip_range: 0.2
   max_grad_norm: 0.5
   use_sde: true
@@ -23,15 +23,16 @@ hyperparams:
   policy_kwargs: dict(log_std_init=-1.0, ortho_init=False, activation_fn=nn.Tanh,
     net_arch=dict(pi=[256, 256], vf=[256, 256]))
 budget:
-  env_steps: 1003520
-  wall_time_s: 993.8
+  env_steps: 20004864
+  wall_time_s: 4384.4
+  cpu_time_s: 2575.4
 final_dev_evaluation:
   n: 10.0
   success_rate: 0.0
   convergence_time_median: .nan
   convergence_time_p90: .nan
-  final_error_median: 1.0285052701433908
-  final_error_max: 2.3105865193347466
+  final_error_median: 0.7147930465931429
+  final_error_max: 2.3520436251031427
   peak_torque_median: 5.0
-  effort_median: 98.41949372131458
+  effort_median: 245.96522403541482
 command: python /work/main/baselines/train.py --algo ppo --seed 2 --no-progress
