@@ -18,6 +18,10 @@ branches, and a network cannot regress it. This module builds labels on one bran
 2. **Labels.** For a cycle-start state, the error (and the speed) is scaled from 0 to its
    value in ``STEPS`` steps; at each step the action is corrected to end the passive joint
    at rest at its target, starting from the previous step's. The first step is the loop.
+3. **Subgoals.** Where that path folds (large errors, and the folded arm, whose loops need
+   most of the torque budget), the same continuation towards a passive-joint target part of
+   the way there gives a cycle that ends at rest nearer the target; the next cycle's error is
+   smaller, and its label usually direct.
 
 Every correction is a least-norm Gauss-Newton step on the passive joint's end state (joint 1
 is landed by the executor's ``joint1_corrections``), with forward-difference Jacobians, all
@@ -40,7 +44,7 @@ import torch
 
 from underactuated2r.evaluation.loop_policy import BRANCH_SWITCH
 
-__all__ = ["LoopFamily", "continuation_labels", "loop_family", "solve_passive"]
+__all__ = ["LoopFamily", "continuation_labels", "loop_family", "passive_subgoal", "solve_passive"]
 
 DAMPINGS = (1e-10, 1e-6, 1e-3, 1e-1)
 STEPS = 10
@@ -265,11 +269,10 @@ def loop_family(
     return family
 
 
-@torch.no_grad()
-def continuation_labels(
-    cycle: cg.TorchCycle, family: LoopFamily, x: torch.Tensor, target: torch.Tensor, steps: int = STEPS
+def _continue_from_loop(
+    cycle: cg.TorchCycle, family: LoopFamily, x: torch.Tensor, target: torch.Tensor, steps: int
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """Labels ``(B, k)`` for cycle-start states ``x`` and targets, and which are valid ``(B,)``."""
+    """From the loop at each target's ``theta2``, the error scaled from 0 to its value: (actions, valid)."""
     v, _ = family.at(cycle, target[:, 1])
     error = cg.wrap(x[:, :2] - target)
     for step in range(1, steps + 1):
@@ -277,6 +280,46 @@ def continuation_labels(
         partial = torch.cat([target + fraction * error, fraction * x[:, 2:]], dim=1)
         v, r = solve_passive(cycle, partial, target, v, 3 if step < steps else 8)
     valid = (r < TOLERANCE) & (v.abs() <= 1.0).all(dim=1) & torch.isfinite(v).all(dim=1)
+    return v, valid
+
+
+def passive_subgoal(x: torch.Tensor, target: torch.Tensor, fraction: float) -> torch.Tensor:
+    """The target with its ``theta2`` at ``fraction`` of the way from the start's (joint 1 keeps its target).
+
+    The executor lands joint 1 at its target whatever the action (``joint1_to_target``), so
+    only the passive joint can stop short.
+    """
+    remaining = cg.wrap(target[:, 1] - x[:, 1])
+    return torch.stack([target[:, 0], cg.wrap(x[:, 1] + fraction * remaining)], dim=1)
+
+
+@torch.no_grad()
+def continuation_labels(
+    cycle: cg.TorchCycle, family: LoopFamily, x: torch.Tensor, target: torch.Tensor, steps: int = STEPS,
+    subgoals: tuple[float, ...] = (), direct: bool = True,
+) -> tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
+    """Labels ``(B, k)`` for cycle-start states ``x`` and targets, and which are valid ``(B,)``.
+
+    Where the continuation to the target folds or leaves the box, each fraction of
+    ``subgoals`` is tried in turn: the label then ends the cycle at rest at
+    ``passive_subgoal(x, target, fraction)``, part of the way to the target, and the next
+    cycle starts from a smaller error. The first valid one is kept, so the labels stay a
+    function of the state. ``direct=False`` tries the subgoals only (for states already
+    known to have no direct label).
+    """
+    if direct:
+        v, valid = _continue_from_loop(cycle, family, x, target, steps)
+    else:
+        v = torch.full((len(x), cycle.null_space.shape[1]), math.nan, dtype=x.dtype)
+        valid = torch.zeros(len(x), dtype=torch.bool)
+    for fraction in subgoals:
+        missing = torch.nonzero(~valid).flatten()
+        if len(missing) == 0:
+            break
+        sub = passive_subgoal(x[missing], target[missing], fraction)
+        v_sub, valid_sub = _continue_from_loop(cycle, family, x[missing], sub, steps)
+        found = missing[valid_sub]
+        v[found], valid[found] = v_sub[valid_sub], True
     return v, valid
 
 

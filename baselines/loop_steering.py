@@ -82,6 +82,8 @@ class Hyperparameters:
     label_data_seed: int | None = 0
     #: Continuation steps from the loop to each label (the last one solves to ``loop_labels.TOLERANCE``).
     label_steps: int = ll.STEPS
+    #: Where the continuation to the target fails, the passive-joint subgoals tried in turn (fractions of the way).
+    label_subgoals: tuple[float, ...] = ()
     #: The share of the labels held out to measure the cloning.
     held_out: float = 0.1
     bc_iterations: int = 30000
@@ -273,14 +275,17 @@ def _label_chunk(bounds: tuple[int, int]) -> tuple[torch.Tensor, torch.Tensor]:
     """Continuation labels of one chunk of the states in ``_WORKER`` (a forked worker's share)."""
     low, high = bounds
     w = _WORKER
-    return ll.continuation_labels(w["cycle"], w["family"], w["x"][low:high], w["target"][low:high], w["steps"])
+    return ll.continuation_labels(
+        w["cycle"], w["family"], w["x"][low:high], w["target"][low:high], w["steps"], w["subgoals"], w["direct"]
+    )
 
 
 def continuation(cycle: cg.TorchCycle, family: ll.LoopFamily, x: torch.Tensor, target: torch.Tensor,
-                 workers: int = 1, chunk: int = 1000, steps: int = ll.STEPS) -> tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
+                 workers: int = 1, chunk: int = 1000, steps: int = ll.STEPS,
+                 subgoals: tuple[float, ...] = (), direct: bool = True) -> tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
     """``ll.continuation_labels`` in chunks of ``chunk`` states over ``workers`` forked processes (the same labels)."""
     chunks = [(i, min(len(x), i + chunk)) for i in range(0, len(x), chunk)]
-    _WORKER.update(cycle=cycle, family=family, x=x, target=target, steps=steps)
+    _WORKER.update(cycle=cycle, family=family, x=x, target=target, steps=steps, subgoals=tuple(subgoals), direct=direct)
     try:
         if workers > 1 and len(chunks) > 1:
             context = multiprocessing.get_context("fork")
@@ -294,27 +299,62 @@ def continuation(cycle: cg.TorchCycle, family: ll.LoopFamily, x: torch.Tensor, t
 
 
 def label_set(cycle: cg.TorchCycle, family: ll.LoopFamily, n: int, scale: float, data_seed: int, index: int,
-              path: Path, workers: int = 1, steps: int = ll.STEPS) -> dict[str, torch.Tensor]:  # fmt: skip
+              path: Path, workers: int = 1, steps: int = ll.STEPS, subgoals: tuple[float, ...] = (),
+              direct_path: Path | None = None) -> dict[str, torch.Tensor]:  # fmt: skip
     """Continuation labels at ``n`` rest tasks (errors shrunk down to ``scale``), cached in ``path``.
 
     Generator seed ``LABEL_SEED_BASE + 150 + 100 data_seed + 20 index``, in [6150, 9100): apart from
-    the other generators.
+    the other generators. With ``subgoals``, the set without them (cached in ``direct_path``) is
+    made or read first, and only its states without a label are continued towards the subgoals:
+    those are the only labels that the subgoals change.
     """
 
     def make() -> tuple[torch.Tensor, ...]:
         x, target = cg.tasks_tensor(n, cg.LABEL_SEED_BASE + 150 + 100 * data_seed + 20 * index, scale)
         return x, target, *continuation(cycle, family, x, target, workers, steps=steps)
 
-    return _labelled(path, make)
+    if not subgoals:
+        return _labelled(path, make)
+    if direct_path is None:
+        raise ValueError("label_set with subgoals needs direct_path, the cache of the set without them")
+
+    direct = _labelled(direct_path, make)
+
+    def fill() -> tuple[torch.Tensor, ...]:
+        with np.load(direct_path) as data:
+            x, target, actions, valid = (torch.tensor(data[k]) for k in ("x", "target", "actions", "valid"))
+        missing = torch.nonzero(~valid).flatten()
+        found, ok = continuation(cycle, family, x[missing], target[missing], workers, steps=steps,
+                                 subgoals=subgoals, direct=False)  # fmt: skip
+        actions[missing[ok]], valid[missing[ok]] = found[ok], True
+        return x, target, actions, valid
+
+    labels = _labelled(path, fill)
+    labels["cpu_time_s"] += direct["cpu_time_s"]  # the subgoal file records the filling only
+    return labels
 
 
-def label_path(root: Path, output: Path, hp: Hyperparameters, index: int) -> Path:
-    """Where label set ``index`` is cached: shared under ``root/labels`` or in the seed's own folder."""
+def label_path(root: Path, output: Path, hp: Hyperparameters, index: int, subgoals: bool = True) -> Path:
+    """Where label set ``index`` is cached: shared under ``root/labels`` or in the seed's own folder.
+
+    ``subgoals=False``: where the set without ``hp.label_subgoals`` is (the one they fill in).
+    """
+    suffix = ""
+    if subgoals and hp.label_subgoals:
+        suffix = "_subgoals" + "-".join(f"{f:g}" for f in hp.label_subgoals)
     if hp.label_data_seed is None:
-        return output / f"labels{index}.npz"
+        return output / f"labels{index}{suffix}.npz"
     n, scale = hp.label_sets[index]
     steps = "" if hp.label_steps == ll.STEPS else f"_steps{hp.label_steps}"
-    return root / "labels" / f"data{hp.label_data_seed}_set{index}_{n}x{scale:g}{steps}.npz"
+    return root / "labels" / f"data{hp.label_data_seed}_set{index}_{n}x{scale:g}{steps}{suffix}.npz"
+
+
+def hp_label_set(cycle: cg.TorchCycle, family: ll.LoopFamily, hp: Hyperparameters, data_seed: int, index: int,
+                 root: Path, output: Path, workers: int = 1) -> dict[str, torch.Tensor]:  # fmt: skip
+    """Label set ``index`` of ``hp`` (``label_set`` with its sizes, steps, subgoals and cache paths)."""
+    n, scale = hp.label_sets[index]
+    return label_set(cycle, family, n, scale, data_seed, index, label_path(root, output, hp, index), workers,
+                     hp.label_steps, hp.label_subgoals, label_path(root, output, hp, index, subgoals=False))  # fmt: skip
 
 
 @torch.no_grad()
@@ -346,7 +386,8 @@ def dagger_round(model: PPO, cycle: cg.TorchCycle, family: ll.LoopFamily, hp: Hy
         keep = torch.nonzero(torch.isfinite(size) & (size >= actor.hold_radius)).flatten()
         generator = torch.Generator().manual_seed(DAGGER_SEED_BASE + 100 * seed + round_index)
         keep = keep[torch.randperm(len(keep), generator=generator)[: hp.dagger_labels]]
-        return x[keep], target[keep], *continuation(cycle, family, x[keep], target[keep], workers, steps=hp.label_steps)
+        return x[keep], target[keep], *continuation(cycle, family, x[keep], target[keep], workers,
+                                                    steps=hp.label_steps, subgoals=hp.label_subgoals)  # fmt: skip
 
     return _labelled(path, make)
 
@@ -369,8 +410,9 @@ def training_labels(cycle: cg.TorchCycle, family: ll.LoopFamily, hp: Hyperparame
     The split is drawn with the training seed, so a seed sees the same split every time it is trained.
     """
     data_seed = seed if hp.label_data_seed is None else hp.label_data_seed
-    sets = [label_set(cycle, family, n, scale, data_seed, k, label_path(output.parent, output, hp, k), workers,
-                      hp.label_steps) for k, (n, scale) in enumerate(hp.label_sets)]  # fmt: skip
+    sets = [
+        hp_label_set(cycle, family, hp, data_seed, k, output.parent, output, workers) for k in range(len(hp.label_sets))
+    ]
     label_cpu = round(sum(part.pop("cpu_time_s") for part in sets), 1)
     labels = {key: torch.cat([part[key] for part in sets]) for key in sets[0]}
     order = torch.randperm(len(labels["x"]), generator=torch.Generator().manual_seed(seed))
@@ -596,10 +638,12 @@ def make_labels(root: Path, hp: Hyperparameters, seed: int, workers: int) -> Non
     cycle = cg.TorchCycle(Underactuated2RCycleEnv(**cg.LOOP_ENV_KWARGS))
     family = family_for(cycle, root)
     data_seed = seed if hp.label_data_seed is None else hp.label_data_seed
-    for k, (n, scale) in enumerate(hp.label_sets):
-        path = label_path(root, root / f"seed{seed}", hp, k)
-        labels = label_set(cycle, family, n, scale, data_seed, k, path, workers, hp.label_steps)
-        print(f"label set {k}: {len(labels['x'])} of {n} valid in {path}", flush=True)
+    for k, (n, _) in enumerate(hp.label_sets):
+        labels = hp_label_set(cycle, family, hp, data_seed, k, root, root / f"seed{seed}", workers)
+        print(
+            f"label set {k}: {len(labels['x'])} of {n} valid in {label_path(root, root / f'seed{seed}', hp, k)}",
+            flush=True,
+        )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -616,6 +660,13 @@ def main(argv: list[str] | None = None) -> int:
         default=None,
         help="DAgger rounds (a finished seed with fewer continues from its model)",
     )
+    parser.add_argument(
+        "--subgoals",
+        type=float,
+        nargs="+",
+        default=None,
+        help="passive-joint subgoals (fractions of the way, in (0, 1)) where a continuation label fails",
+    )
     parser.add_argument("--workers", type=int, default=1, help="processes that label (the labels do not depend on it)")
     parser.add_argument("--threads", type=int, default=1, help="torch threads of the cloning (1: one core per run)")
     parser.add_argument("--labels-only", action="store_true", help="make and cache the shared label sets, then stop")
@@ -628,6 +679,11 @@ def main(argv: list[str] | None = None) -> int:
         if args.dagger_rounds < 0:
             parser.error(f"--dagger-rounds must be >= 0, got {args.dagger_rounds}")
         hp.dagger_rounds = args.dagger_rounds
+    if args.subgoals is not None:
+        bad = [f for f in args.subgoals if not 0.0 < f < 1.0]
+        if bad:
+            parser.error(f"--subgoals must lie in (0, 1), got {bad}")
+        hp.label_subgoals = tuple(args.subgoals)
     for seed in args.seeds:
         if not 0 <= seed < cg.MAX_SEEDS:
             parser.error(f"seeds must lie in [0, {cg.MAX_SEEDS}), got {seed}")

@@ -107,3 +107,29 @@ def test_the_conditioned_seed_is_a_loop_whose_first_order_contracts_better_than_
     # the gain a small error needs shrinks with the conditioning
     _jacobians, gains = ll.first_order_gain(cycle, torch.stack([expert_loop[0], conditioned]), angle.repeat(2))
     assert float(gains[1].norm()) < float(gains[0].norm())
+
+
+def test_where_the_continuation_folds_a_subgoal_label_ends_at_rest_part_of_the_way(setup) -> None:
+    """Large errors without a direct label get one that stops the passive joint at rest nearer the target."""
+    import loop_steering
+    import torch
+
+    cg, ll, cycle, _ = setup
+    family = loop_steering.family_for(cycle, loop_steering.MODELS / "loop_cycle")
+    # development tasks (generator seed 4242): the first folds on the way to the target, the second does not
+    x = torch.tensor([[0.5650923301072748, -2.7968676446351886, 0.0, 0.0],
+                      [-1.5530990399900408, 2.9211039509018377, 0.0, 0.0]], dtype=torch.float64)  # fmt: skip
+    target = torch.tensor([[1.3837751987312847, -2.3703035292498127], [-0.9217249357127804, 2.6017307102671507]],
+                          dtype=torch.float64)  # fmt: skip
+    direct, direct_valid = ll.continuation_labels(cycle, family, x, target)
+    assert direct_valid.tolist() == [False, True]
+    v, valid = ll.continuation_labels(cycle, family, x, target, subgoals=(0.5, 0.25))
+    assert valid.tolist() == [True, True]
+    np.testing.assert_array_equal(v[1].numpy(), direct[1].numpy())
+    # on the env: joint 1 at rest at its target, the passive joint at rest at one of the subgoals
+    end = cycle_end(v[0].numpy(), x[0].tolist(), target[0].tolist())
+    np.testing.assert_allclose(end[[0, 2, 3]], 0.0, atol=5e-5)
+    to_go = float(cg.wrap(target[0, 1] - x[0, 1]))
+    left = [float(cg.wrap(target[0, 1] - ll.passive_subgoal(x[:1], target[:1], f)[0, 1])) for f in (0.5, 0.25)]
+    np.testing.assert_allclose(left, [0.5 * to_go, 0.75 * to_go])
+    assert min(abs(end[1] - s) for s in left) < 5e-5
