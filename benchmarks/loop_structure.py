@@ -18,7 +18,9 @@ The env is ``Underactuated2RCycle-v0`` with ``LOOP_ENV_KWARGS`` of ``baselines/c
    This is the local part of ``LoopSteeringPolicy`` with exact ``L`` and ``G``.
 5. **The label oracle.** The continuation label solved afresh at every cycle start of 10 s
    episodes (development seed 4242): a bound on what a policy that imitates these labels
-   can reach, not a policy.
+   can reach, not a policy; with direct labels only, and with the subgoals of
+   ``loop_steering.py --subgoals`` where a direct label fails, split by folded targets and
+   by the start error.
 
 Writes ``benchmarks/results/loop_structure.{md,json}``.
 """
@@ -53,6 +55,10 @@ from common import write_results  # noqa: E402
 ANALYSIS_SEED = 7777
 #: Development tasks of the label oracle.
 ORACLE_SEED = 4242
+#: The oracle's split of start errors (rad): beyond about this size the continuation from the loop folds.
+ORACLE_LARGE_ERROR = 0.45
+#: The subgoals of the oracle's second row (``loop_steering.py --subgoals``).
+ORACLE_SUBGOALS = (0.5, 0.25)
 SCALES = (0.001, 0.003, 0.01, 0.03, 0.1)
 SIZE_BINS = ((0.0, 0.01), (0.01, 0.1), (0.1, 0.5), (0.5, 3.0))
 PIECES = ((0.0, 0.5 * math.pi), (0.5 * math.pi, BRANCH_SWITCH), (BRANCH_SWITCH, math.pi))
@@ -225,37 +231,73 @@ def markdown(data: dict[str, Any], command: str) -> str:
         "## One-step labels solved at every cycle (a bound, not a policy)",
         "",
         f"The continuation label solved afresh at each cycle start of 10 s episodes, on {o['tasks']} rest tasks"
-        f" (development seed {ORACLE_SEED}, median start error {o['start_error_median']:.2f} rad): success"
-        f" **{100 * o['success_0.01rad']:.0f} %** at 0.01 rad, {100 * o['success_0.1rad']:.0f} % at 0.1 rad."
-        f" Valid labels per cycle: {', '.join(f'{100 * v:.0f} %' for v in o['valid_labels_per_cycle'])}."
-        f" The missed tasks started {o['missed_start_error_min']:.2f} rad or more from the target"
-        f" (median {o['missed_start_error_median']:.2f} rad): there the continuation from the loop folds.",
+        f" (development seed {ORACLE_SEED}, median start error {o['start_error_median']:.2f} rad), with direct labels"
+        " only and with the subgoals of `loop_steering.py --subgoals` where a direct label fails. Success at 0.01 rad,"
+        f" overall and by group: targets on the folded branch (`|theta2|` > {BRANCH_SWITCH:.2f} rad) or not, start errors"
+        f" above {ORACLE_LARGE_ERROR} rad or not.",
+        "",
+        "| labels | success 0.01 rad | 0.1 rad | folded | unfolded | large start | small start | valid labels per cycle |",
+        "|---|---:|---:|---:|---:|---:|---:|---|",
+    ]
+    for row in (data["oracle"], data.get("oracle_subgoals")):
+        if row is None:
+            continue
+        name = "direct" if not row.get("subgoals") else "subgoals " + ", ".join(f"{f:g}" for f in row["subgoals"])
+        cells = []
+        for key in ("folded", "unfolded", "large", "small"):
+            g = row.get("groups", {}).get(key)
+            cells.append("—" if not g or not g["tasks"] else f"{100 * g['success_0.01rad']:.0f} % of {g['tasks']}")
+        shares = ", ".join(f"{100 * v:.0f}" for v in row["valid_labels_per_cycle"])
+        lines.append(
+            f"| {name} | **{100 * row['success_0.01rad']:.0f} %** | {100 * row['success_0.1rad']:.0f} % |"
+            f" {' | '.join(cells)} | {shares} % |"
+        )
+    lines += [
+        "",
+        f"With direct labels, {o.get('missed_folded', 0)} of the {round(o['tasks'] * (1 - o['success_0.01rad']))} missed"
+        f" tasks have folded targets; the others started {o['missed_start_error_min']:.2f} rad or more from the"
+        " target, where the continuation from the loop folds.",
     ]
     return "\n".join(lines)
 
 
 @torch.no_grad()
-def label_oracle(cycle: cg.TorchCycle, family: ll.LoopFamily, n: int) -> dict[str, Any]:
+def group_success(ok: torch.Tensor, members: torch.Tensor) -> dict[str, Any]:
+    """The tasks of a group and their success share (``nan`` for an empty group)."""
+    share = float(ok[members].double().mean()) if bool(members.any()) else math.nan
+    return {"tasks": int(members.sum()), "success_0.01rad": share}
+
+
+def label_oracle(
+    cycle: cg.TorchCycle, family: ll.LoopFamily, n: int, subgoals: tuple[float, ...] = ()
+) -> dict[str, Any]:
     """The continuation label solved afresh at every cycle start of 10 s episodes: what one-step labels can reach.
 
     It is a solver at decision time, so not a policy: it bounds what a policy that imitates
-    these labels can do. Tasks of the default distribution from rest (development seed).
+    these labels can do. Tasks of the default distribution from rest (development seed); with
+    ``subgoals``, the labels of ``loop_labels.continuation_labels(..., subgoals=subgoals)``.
     """
     x, target = cg.tasks_tensor(n, ORACLE_SEED)
     start_error = cg.wrap(target - x[:, :2]).abs().max(dim=1).values
     valid_share = []
     for _ in range(cg.cycles_per_episode(cycle)):
-        v, valid = ll.continuation_labels(cycle, family, x, target)
+        v, valid = ll.continuation_labels(cycle, family, x, target, subgoals=subgoals)
         valid_share.append(float(valid.double().mean()))
         end, _, _ = cycle.run(x, target, v.clamp(-1.0, 1.0).nan_to_num(0.0), substeps=8, exact=True)
         x = torch.where(torch.isfinite(end).all(dim=1, keepdim=True), end, x)
     ok = cycle.success(x, target, 0.01, 0.05)
     missed = start_error[~ok]
+    folded = target[:, 1].abs() > BRANCH_SWITCH
+    large = start_error > ORACLE_LARGE_ERROR
+    groups = {"folded": folded, "unfolded": ~folded, "large": large, "small": ~large}
     return {
         "tasks": n,
+        "subgoals": list(subgoals),
         "success_0.01rad": float(ok.double().mean()),
         "success_0.1rad": float(cycle.success(x, target, 0.1, 0.2).double().mean()),
+        "groups": {k: group_success(ok, g) for k, g in groups.items()},
         "valid_labels_per_cycle": valid_share,
+        "missed_folded": int((~ok & folded).sum()),
         "missed_start_error_min": float(missed.min()) if len(missed) else math.nan,
         "missed_start_error_median": float(missed.median()) if len(missed) else math.nan,
         "start_error_median": float(start_error.median()),
@@ -279,6 +321,7 @@ def main(argv: list[str] | None = None) -> int:
         "labels": labels_summary(cycle, family, n_labels),
         "first_order": first_order(cycle, family, n_states),
         "oracle": label_oracle(cycle, family, 4 if args.quick else 64),
+        "oracle_subgoals": label_oracle(cycle, family, 4 if args.quick else 64, ORACLE_SUBGOALS),
     }
     command = "python benchmarks/loop_structure.py" + (" --quick" if args.quick else "")
     # a smoke run must not overwrite the published results
