@@ -254,20 +254,20 @@ def markdown(data: dict[str, Any], command: str) -> str:
         )
     lines += [
         "",
-        f"With direct labels, {o.get('missed_folded', 0)} of the {round(o['tasks'] * (1 - o['success_0.01rad']))} missed"
+        f"With direct labels, {o['missed_folded']} of the {o['missed']} missed"
         f" tasks have folded targets; the others started {o['missed_start_error_min']:.2f} rad or more from the"
         " target, where the continuation from the loop folds.",
     ]
     return "\n".join(lines)
 
 
-@torch.no_grad()
 def group_success(ok: torch.Tensor, members: torch.Tensor) -> dict[str, Any]:
     """The tasks of a group and their success share (``nan`` for an empty group)."""
     share = float(ok[members].double().mean()) if bool(members.any()) else math.nan
     return {"tasks": int(members.sum()), "success_0.01rad": share}
 
 
+@torch.no_grad()
 def label_oracle(
     cycle: cg.TorchCycle, family: ll.LoopFamily, n: int, subgoals: tuple[float, ...] = ()
 ) -> dict[str, Any]:
@@ -297,6 +297,7 @@ def label_oracle(
         "success_0.1rad": float(cycle.success(x, target, 0.1, 0.2).double().mean()),
         "groups": {k: group_success(ok, g) for k, g in groups.items()},
         "valid_labels_per_cycle": valid_share,
+        "missed": len(missed),
         "missed_folded": int((~ok & folded).sum()),
         "missed_start_error_min": float(missed.min()) if len(missed) else math.nan,
         "missed_start_error_median": float(missed.median()) if len(missed) else math.nan,
