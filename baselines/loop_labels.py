@@ -22,6 +22,11 @@ branches, and a network cannot regress it. This module builds labels on one bran
    most of the torque budget), the same continuation towards a passive-joint target part of
    the way there gives a cycle that ends at rest nearer the target; the next cycle's error is
    smaller, and its label usually direct.
+4. **A subgoal schedule.** Subgoals tried only where the direct label fails make the labels
+   jump at the edge of that region. ``schedule=(reach, floor)`` instead aims every label at
+   the passive-joint subgoal ``scheduled_fraction`` of the way: all of it within ``reach``
+   (rad) of the target, falling continuously towards ``floor`` for larger errors, so the
+   labels stay continuous in the state wherever the path does not fold.
 
 Every correction is a least-norm Gauss-Newton step on the passive joint's end state (joint 1
 is landed by the executor's ``joint1_corrections``), with forward-difference Jacobians, all
@@ -44,7 +49,14 @@ import torch
 
 from underactuated2r.evaluation.loop_policy import BRANCH_SWITCH
 
-__all__ = ["LoopFamily", "continuation_labels", "loop_family", "passive_subgoal", "solve_passive"]
+__all__ = [
+    "LoopFamily",
+    "continuation_labels",
+    "loop_family",
+    "passive_subgoal",
+    "scheduled_fraction",
+    "solve_passive",
+]
 
 DAMPINGS = (1e-10, 1e-6, 1e-3, 1e-1)
 STEPS = 10
@@ -283,8 +295,10 @@ def _continue_from_loop(
     return v, valid
 
 
-def passive_subgoal(x: torch.Tensor, target: torch.Tensor, fraction: float) -> torch.Tensor:
-    """The target with its ``theta2`` at ``fraction`` of the way from the start's (joint 1 keeps its target).
+def passive_subgoal(x: torch.Tensor, target: torch.Tensor, fraction: float | torch.Tensor) -> torch.Tensor:
+    """The target with its ``theta2`` at ``fraction`` (a number, or one per state) of the way from the start's.
+
+    Joint 1 keeps its target.
 
     The executor lands joint 1 at its target whatever the action (``joint1_to_target``), so
     only the passive joint can stop short.
@@ -293,10 +307,25 @@ def passive_subgoal(x: torch.Tensor, target: torch.Tensor, fraction: float) -> t
     return torch.stack([target[:, 0], cg.wrap(x[:, 1] + fraction * remaining)], dim=1)
 
 
+def scheduled_fraction(x: torch.Tensor, target: torch.Tensor, reach: float, floor: float) -> torch.Tensor:
+    """How far towards the passive joint's target a scheduled label goes, per state ``(B,)``.
+
+    ``floor + (1 - floor) reach / max(d, reach)`` of the passive joint's distance ``d`` to its
+    target: the whole way within ``reach`` (rad), then a share that falls continuously towards
+    ``floor``, so that the remaining distance ``(1 - f) d`` grows with ``d`` but stays below it.
+    """
+    if not reach > 0.0:
+        raise ValueError(f"schedule reach must be > 0 rad, got {reach}")
+    if not 0.0 < floor <= 1.0:
+        raise ValueError(f"schedule floor must lie in (0, 1], got {floor}")
+    distance = cg.wrap(target[:, 1] - x[:, 1]).abs()
+    return floor + (1.0 - floor) * reach / distance.clamp(min=reach)
+
+
 @torch.no_grad()
 def continuation_labels(
     cycle: cg.TorchCycle, family: LoopFamily, x: torch.Tensor, target: torch.Tensor, steps: int = STEPS,
-    subgoals: tuple[float, ...] = (), direct: bool = True,
+    subgoals: tuple[float, ...] = (), direct: bool = True, schedule: tuple[float, float] | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
     """Labels ``(B, k)`` for cycle-start states ``x`` and targets, and which are valid ``(B,)``.
 
@@ -305,10 +334,13 @@ def continuation_labels(
     ``passive_subgoal(x, target, fraction)``, part of the way to the target, and the next
     cycle starts from a smaller error. The first valid one is kept, so the labels stay a
     function of the state. ``direct=False`` tries the subgoals only (for states already
-    known to have no direct label).
+    known to have no direct label). ``schedule=(reach, floor)``: the first try aims at the
+    passive-joint subgoal ``scheduled_fraction(x, target, reach, floor)`` of the way instead of
+    the target itself.
     """
     if direct:
-        v, valid = _continue_from_loop(cycle, family, x, target, steps)
+        goal = target if schedule is None else passive_subgoal(x, target, scheduled_fraction(x, target, *schedule))
+        v, valid = _continue_from_loop(cycle, family, x, goal, steps)
     else:
         v = torch.full((len(x), cycle.null_space.shape[1]), math.nan, dtype=x.dtype)
         valid = torch.zeros(len(x), dtype=torch.bool)

@@ -84,6 +84,9 @@ class Hyperparameters:
     label_steps: int = ll.STEPS
     #: Where the continuation to the target fails, the passive-joint subgoals tried in turn (fractions of the way).
     label_subgoals: tuple[float, ...] = ()
+    #: ``(reach, floor)`` of ``loop_labels.scheduled_fraction``: every label aims at a passive-joint subgoal part of
+    #: the way, continuously in the state (empty: labels aim at the target).
+    label_schedule: tuple[float, ...] = ()
     #: The share of the labels held out to measure the cloning.
     held_out: float = 0.1
     bc_iterations: int = 30000
@@ -276,16 +279,28 @@ def _label_chunk(bounds: tuple[int, int]) -> tuple[torch.Tensor, torch.Tensor]:
     low, high = bounds
     w = _WORKER
     return ll.continuation_labels(
-        w["cycle"], w["family"], w["x"][low:high], w["target"][low:high], w["steps"], w["subgoals"], w["direct"]
+        w["cycle"],
+        w["family"],
+        w["x"][low:high],
+        w["target"][low:high],
+        w["steps"],
+        w["subgoals"],
+        w["direct"],
+        w["schedule"],
     )
 
 
 def continuation(cycle: cg.TorchCycle, family: ll.LoopFamily, x: torch.Tensor, target: torch.Tensor,
                  workers: int = 1, chunk: int = 1000, steps: int = ll.STEPS,
-                 subgoals: tuple[float, ...] = (), direct: bool = True) -> tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
-    """``ll.continuation_labels`` in chunks of ``chunk`` states over ``workers`` forked processes (the same labels)."""
+                 subgoals: tuple[float, ...] = (), direct: bool = True,
+                 schedule: tuple[float, ...] = ()) -> tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
+    """``ll.continuation_labels`` in chunks of ``chunk`` states over ``workers`` forked processes (the same labels).
+
+    ``schedule``: ``(reach, floor)`` of ``ll.scheduled_fraction``, or empty for labels aimed at the target.
+    """
     chunks = [(i, min(len(x), i + chunk)) for i in range(0, len(x), chunk)]
-    _WORKER.update(cycle=cycle, family=family, x=x, target=target, steps=steps, subgoals=tuple(subgoals), direct=direct)
+    _WORKER.update(cycle=cycle, family=family, x=x, target=target, steps=steps, subgoals=tuple(subgoals), direct=direct,
+                   schedule=tuple(schedule) if schedule else None)  # fmt: skip
     try:
         if workers > 1 and len(chunks) > 1:
             context = multiprocessing.get_context("fork")
@@ -300,18 +315,19 @@ def continuation(cycle: cg.TorchCycle, family: ll.LoopFamily, x: torch.Tensor, t
 
 def label_set(cycle: cg.TorchCycle, family: ll.LoopFamily, n: int, scale: float, data_seed: int, index: int,
               path: Path, workers: int = 1, steps: int = ll.STEPS, subgoals: tuple[float, ...] = (),
-              direct_path: Path | None = None) -> dict[str, torch.Tensor]:  # fmt: skip
+              direct_path: Path | None = None, schedule: tuple[float, ...] = ()) -> dict[str, torch.Tensor]:  # fmt: skip
     """Continuation labels at ``n`` rest tasks (errors shrunk down to ``scale``), cached in ``path``.
 
     Generator seed ``LABEL_SEED_BASE + 150 + 100 data_seed + 20 index``, in [6150, 9100): apart from
     the other generators. With ``subgoals``, the set without them (cached in ``direct_path``) is
     made or read first, and only its states without a label are continued towards the subgoals:
-    those are the only labels that the subgoals change.
+    those are the only labels that the subgoals change. With ``schedule`` every label aims at
+    its scheduled subgoal (``ll.scheduled_fraction``); the subgoals then fill that set.
     """
 
     def make() -> tuple[torch.Tensor, ...]:
         x, target = cg.tasks_tensor(n, cg.LABEL_SEED_BASE + 150 + 100 * data_seed + 20 * index, scale)
-        return x, target, *continuation(cycle, family, x, target, workers, steps=steps)
+        return x, target, *continuation(cycle, family, x, target, workers, steps=steps, schedule=schedule)
 
     if not subgoals:
         return _labelled(path, make)
@@ -339,9 +355,9 @@ def label_path(root: Path, output: Path, hp: Hyperparameters, index: int, subgoa
 
     ``subgoals=False``: where the set without ``hp.label_subgoals`` is (the one they fill in).
     """
-    suffix = ""
+    suffix = "_schedule" + "-".join(f"{f:g}" for f in hp.label_schedule) if hp.label_schedule else ""
     if subgoals and hp.label_subgoals:
-        suffix = "_subgoals" + "-".join(f"{f:g}" for f in hp.label_subgoals)
+        suffix += "_subgoals" + "-".join(f"{f:g}" for f in hp.label_subgoals)
     if hp.label_data_seed is None:
         return output / f"labels{index}{suffix}.npz"
     n, scale = hp.label_sets[index]
@@ -351,10 +367,11 @@ def label_path(root: Path, output: Path, hp: Hyperparameters, index: int, subgoa
 
 def hp_label_set(cycle: cg.TorchCycle, family: ll.LoopFamily, hp: Hyperparameters, data_seed: int, index: int,
                  root: Path, output: Path, workers: int = 1) -> dict[str, torch.Tensor]:  # fmt: skip
-    """Label set ``index`` of ``hp`` (``label_set`` with its sizes, steps, subgoals and cache paths)."""
+    """Label set ``index`` of ``hp`` (``label_set`` with its sizes, steps, subgoals, schedule and cache paths)."""
     n, scale = hp.label_sets[index]
     return label_set(cycle, family, n, scale, data_seed, index, label_path(root, output, hp, index), workers,
-                     hp.label_steps, hp.label_subgoals, label_path(root, output, hp, index, subgoals=False))  # fmt: skip
+                     hp.label_steps, hp.label_subgoals, label_path(root, output, hp, index, subgoals=False),
+                     hp.label_schedule)  # fmt: skip
 
 
 @torch.no_grad()
@@ -387,7 +404,8 @@ def dagger_round(model: PPO, cycle: cg.TorchCycle, family: ll.LoopFamily, hp: Hy
         generator = torch.Generator().manual_seed(DAGGER_SEED_BASE + 100 * seed + round_index)
         keep = keep[torch.randperm(len(keep), generator=generator)[: hp.dagger_labels]]
         return x[keep], target[keep], *continuation(cycle, family, x[keep], target[keep], workers,
-                                                    steps=hp.label_steps, subgoals=hp.label_subgoals)  # fmt: skip
+                                                    steps=hp.label_steps, subgoals=hp.label_subgoals,
+                                                    schedule=hp.label_schedule)  # fmt: skip
 
     return _labelled(path, make)
 
@@ -667,6 +685,14 @@ def main(argv: list[str] | None = None) -> int:
         default=None,
         help="passive-joint subgoals (fractions of the way, in (0, 1)) where a continuation label fails",
     )
+    parser.add_argument(
+        "--subgoal-schedule",
+        type=float,
+        nargs=2,
+        default=None,
+        metavar=("REACH", "FLOOR"),
+        help="aim every label at a passive-joint subgoal: the whole way within REACH rad, towards FLOOR of it beyond",
+    )
     parser.add_argument("--workers", type=int, default=1, help="processes that label (the labels do not depend on it)")
     parser.add_argument("--threads", type=int, default=1, help="torch threads of the cloning (1: one core per run)")
     parser.add_argument("--labels-only", action="store_true", help="make and cache the shared label sets, then stop")
@@ -684,6 +710,11 @@ def main(argv: list[str] | None = None) -> int:
         if bad:
             parser.error(f"--subgoals must lie in (0, 1), got {bad}")
         hp.label_subgoals = tuple(args.subgoals)
+    if args.subgoal_schedule is not None:
+        reach, floor = args.subgoal_schedule
+        if not reach > 0.0 or not 0.0 < floor <= 1.0:
+            parser.error(f"--subgoal-schedule needs REACH > 0 rad and FLOOR in (0, 1], got {reach:g} {floor:g}")
+        hp.label_schedule = (reach, floor)
     for seed in args.seeds:
         if not 0 <= seed < cg.MAX_SEEDS:
             parser.error(f"seeds must lie in [0, {cg.MAX_SEEDS}), got {seed}")

@@ -18,9 +18,10 @@ The env is ``Underactuated2RCycle-v0`` with ``LOOP_ENV_KWARGS`` of ``baselines/c
    This is the local part of ``LoopSteeringPolicy`` with exact ``L`` and ``G``.
 5. **The label oracle.** The continuation label solved afresh at every cycle start of 10 s
    episodes (development seed 4242): a bound on what a policy that imitates these labels
-   can reach, not a policy; with direct labels only, and with the subgoals of
-   ``loop_steering.py --subgoals`` where a direct label fails, split by folded targets and
-   by the start error.
+   can reach, not a policy; with direct labels only, with the subgoals of
+   ``loop_steering.py --subgoals`` where a direct label fails, and with every label aimed at
+   the subgoal of ``loop_steering.py --subgoal-schedule``; split by folded targets and by
+   the start error.
 
 Writes ``benchmarks/results/loop_structure.{md,json}``.
 """
@@ -59,6 +60,8 @@ ORACLE_SEED = 4242
 ORACLE_LARGE_ERROR = 0.45
 #: The subgoals of the oracle's second row (``loop_steering.py --subgoals``).
 ORACLE_SUBGOALS = (0.5, 0.25)
+#: ``(reach, floor)`` of the oracle's third row (``loop_steering.py --subgoal-schedule``).
+ORACLE_SCHEDULE = (0.15, 0.5)
 SCALES = (0.001, 0.003, 0.01, 0.03, 0.1)
 SIZE_BINS = ((0.0, 0.01), (0.01, 0.1), (0.1, 0.5), (0.5, 3.0))
 PIECES = ((0.0, 0.5 * math.pi), (0.5 * math.pi, BRANCH_SWITCH), (BRANCH_SWITCH, math.pi))
@@ -232,17 +235,20 @@ def markdown(data: dict[str, Any], command: str) -> str:
         "",
         f"The continuation label solved afresh at each cycle start of 10 s episodes, on {o['tasks']} rest tasks"
         f" (development seed {ORACLE_SEED}, median start error {o['start_error_median']:.2f} rad), with direct labels"
-        " only and with the subgoals of `loop_steering.py --subgoals` where a direct label fails. Success at 0.01 rad,"
+        " only, with the subgoals of `loop_steering.py --subgoals` where a direct label fails, and with every label"
+        " aimed at the subgoal of `loop_steering.py --subgoal-schedule` (reach, floor). Success at 0.01 rad,"
         f" overall and by group: targets on the folded branch (`|theta2|` > {BRANCH_SWITCH:.2f} rad) or not, start errors"
         f" above {ORACLE_LARGE_ERROR} rad or not.",
         "",
         "| labels | success 0.01 rad | 0.1 rad | folded | unfolded | large start | small start | valid labels per cycle |",
         "|---|---:|---:|---:|---:|---:|---:|---|",
     ]
-    for row in (data["oracle"], data.get("oracle_subgoals")):
+    for row in (data["oracle"], data.get("oracle_subgoals"), data.get("oracle_schedule")):
         if row is None:
             continue
         name = "direct" if not row.get("subgoals") else "subgoals " + ", ".join(f"{f:g}" for f in row["subgoals"])
+        if row.get("schedule"):
+            name = "schedule " + ", ".join(f"{f:g}" for f in row["schedule"])
         cells = []
         for key in ("folded", "unfolded", "large", "small"):
             g = row.get("groups", {}).get(key)
@@ -269,19 +275,23 @@ def group_success(ok: torch.Tensor, members: torch.Tensor) -> dict[str, Any]:
 
 @torch.no_grad()
 def label_oracle(
-    cycle: cg.TorchCycle, family: ll.LoopFamily, n: int, subgoals: tuple[float, ...] = ()
+    cycle: cg.TorchCycle,
+    family: ll.LoopFamily,
+    n: int,
+    subgoals: tuple[float, ...] = (),
+    schedule: tuple[float, float] | None = None,
 ) -> dict[str, Any]:
     """The continuation label solved afresh at every cycle start of 10 s episodes: what one-step labels can reach.
 
     It is a solver at decision time, so not a policy: it bounds what a policy that imitates
     these labels can do. Tasks of the default distribution from rest (development seed); with
-    ``subgoals``, the labels of ``loop_labels.continuation_labels(..., subgoals=subgoals)``.
+    ``subgoals`` and ``schedule``, the labels of ``loop_labels.continuation_labels`` with them.
     """
     x, target = cg.tasks_tensor(n, ORACLE_SEED)
     start_error = cg.wrap(target - x[:, :2]).abs().max(dim=1).values
     valid_share = []
     for _ in range(cg.cycles_per_episode(cycle)):
-        v, valid = ll.continuation_labels(cycle, family, x, target, subgoals=subgoals)
+        v, valid = ll.continuation_labels(cycle, family, x, target, subgoals=subgoals, schedule=schedule)
         valid_share.append(float(valid.double().mean()))
         end, _, _ = cycle.run(x, target, v.clamp(-1.0, 1.0).nan_to_num(0.0), substeps=8, exact=True)
         x = torch.where(torch.isfinite(end).all(dim=1, keepdim=True), end, x)
@@ -293,6 +303,7 @@ def label_oracle(
     return {
         "tasks": n,
         "subgoals": list(subgoals),
+        "schedule": list(schedule or ()),
         "success_0.01rad": float(ok.double().mean()),
         "success_0.1rad": float(cycle.success(x, target, 0.1, 0.2).double().mean()),
         "groups": {k: group_success(ok, g) for k, g in groups.items()},
@@ -323,6 +334,7 @@ def main(argv: list[str] | None = None) -> int:
         "first_order": first_order(cycle, family, n_states),
         "oracle": label_oracle(cycle, family, 4 if args.quick else 64),
         "oracle_subgoals": label_oracle(cycle, family, 4 if args.quick else 64, ORACLE_SUBGOALS),
+        "oracle_schedule": label_oracle(cycle, family, 4 if args.quick else 64, schedule=ORACLE_SCHEDULE),
     }
     command = "python benchmarks/loop_structure.py" + (" --quick" if args.quick else "")
     # a smoke run must not overwrite the published results

@@ -133,3 +133,42 @@ def test_where_the_continuation_folds_a_subgoal_label_ends_at_rest_part_of_the_w
     left = [float(cg.wrap(target[0, 1] - ll.passive_subgoal(x[:1], target[:1], f)[0, 1])) for f in (0.5, 0.25)]
     np.testing.assert_allclose(left, [0.5 * to_go, 0.75 * to_go])
     assert min(abs(end[1] - s) for s in left) < 5e-5
+
+
+def test_scheduled_fraction_is_whole_within_reach_and_falls_continuously_to_the_floor(setup) -> None:
+    import torch
+
+    _cg, ll, _cycle, _ = setup
+    target = torch.tensor([[0.3, 1.0]], dtype=torch.float64).repeat(6, 1)
+    distance = torch.tensor([0.0, 0.1, 0.2, 0.4, 3.0, 0.4 + 2.0 * math.pi], dtype=torch.float64)
+    x = torch.cat([target[:, :1], target[:, 1:] - distance[:, None], torch.zeros(6, 2, dtype=torch.float64)], dim=1)
+    f = ll.scheduled_fraction(x, target, reach=0.2, floor=0.5).numpy()
+    np.testing.assert_allclose(f[:3], 1.0)
+    np.testing.assert_allclose(f[[3, 4]], 0.5 + 0.5 * 0.2 / np.array([0.4, 3.0]))
+    np.testing.assert_allclose(f[5], f[3])  # the distance is the wrapped one
+    for reach, floor, field in ((0.0, 0.5, "reach"), (0.2, 0.0, "floor"), (0.2, 1.5, "floor")):
+        with pytest.raises(ValueError, match=field):
+            ll.scheduled_fraction(x, target, reach=reach, floor=floor)
+
+
+def test_a_scheduled_label_ends_at_rest_at_its_subgoal_and_is_continuous_across_the_reach(setup) -> None:
+    """Unlike the subgoals tried where a direct label fails, the schedule does not jump: labels either side of the reach agree."""
+    import loop_steering
+    import torch
+
+    cg, ll, cycle, _ = setup
+    family = loop_steering.family_for(cycle, loop_steering.MODELS / "loop_cycle")
+    target = torch.tensor([[-0.9217249357127804, 2.6017307102671507]], dtype=torch.float64)
+    reach, floor = 0.15, 0.5
+    # the passive joint 0.32 rad from its target (beyond the reach), then just inside and just outside it
+    starts = [[-1.5530990399900408, 2.9211039509018377, 0.0, 0.0]]
+    starts += [[-1.3, float(target[0, 1]) + reach + side, 0.0, 0.0] for side in (-1e-6, 1e-6)]
+    x = torch.tensor(starts, dtype=torch.float64)
+    v, valid = ll.continuation_labels(cycle, family, x, target.repeat(3, 1), schedule=(reach, floor))
+    assert valid.tolist() == [True, True, True]
+    end = cycle_end(v[0].numpy(), x[0].tolist(), target[0].tolist())
+    subgoal = ll.passive_subgoal(x[:1], target, ll.scheduled_fraction(x[:1], target, reach, floor))
+    np.testing.assert_allclose(end[[0, 2, 3]], 0.0, atol=5e-5)
+    np.testing.assert_allclose(end[1], float(cg.wrap(target[0, 1] - subgoal[0, 1])), atol=5e-5)
+    assert abs(end[1]) > 0.05  # stopped short of the target: the subgoal is a real one
+    assert float((v[1] - v[2]).norm()) < 1e-4
