@@ -138,6 +138,26 @@ def test_a_quick_loop_steering_run_writes_a_folder_that_sb3agent_loads(tmp_path:
         loop_steering.main(["--quick", "--output-root", str(tmp_path), "--dagger-rounds", "-1"])
 
 
+def test_a_subgoal_schedule_has_its_own_label_cache_and_bad_schedules_are_refused(tmp_path) -> None:
+    import loop_steering
+
+    root, output = tmp_path, tmp_path / "seed0"
+    direct = loop_steering.Hyperparameters()
+    scheduled = loop_steering.Hyperparameters(label_schedule=(0.15, 0.5))
+    both = loop_steering.Hyperparameters(label_schedule=(0.15, 0.5), label_subgoals=(0.25,))
+    paths = {loop_steering.label_path(root, output, hp, 0) for hp in (direct, scheduled, both)}
+    assert len(paths) == 3
+    assert loop_steering.label_path(root, output, scheduled, 0).name.endswith("_schedule0.15-0.5.npz")
+    # the subgoals fill the scheduled set, not the direct one
+    assert loop_steering.label_path(root, output, both, 0, subgoals=False) == loop_steering.label_path(
+        root, output, scheduled, 0
+    )
+    for bad in (["0", "0.5"], ["0.15", "0"], ["0.15", "1.5"]):
+        with pytest.raises(SystemExit):
+            loop_steering.main(["--quick", "--output-root", str(tmp_path), "--subgoal-schedule", *bad])
+    assert not any(tmp_path.iterdir())
+
+
 def test_the_piece_basis_is_chebyshev_of_the_angle_within_its_piece() -> None:
     import torch
 
