@@ -45,6 +45,15 @@ from underactuated2r.evaluation.agents import ALGORITHMS, ResidualAgent, SB3Agen
 from underactuated2r.tasks import random_suite
 
 HERE = Path(__file__).resolve().parent
+
+
+def command_line() -> str:
+    """This run's command, with the script relative to the repository (as the README writes it)."""
+    script = Path(sys.argv[0]).resolve()
+    shown = script.relative_to(HERE.parent) if script.is_relative_to(HERE.parent) else script
+    return " ".join(["python", str(shown), *sys.argv[1:]])
+
+
 #: Development suite for learning curves: seeds below the evaluation range (>= 10 000).
 DEV_SUITE_SEED = 1000
 #: Points of a learning curve when ``--eval-freq`` is not given.
@@ -366,7 +375,7 @@ def main(argv: list[str] | None = None) -> int:
         },
         "final_dev_evaluation": {k: float(v) for k, v in final.items()},
         **curriculum_record(extra_callbacks),
-        "command": "python " + " ".join(sys.argv),
+        "command": command_line(),
     }
     (output / "config.yml").write_text(yaml.safe_dump(config, sort_keys=False))
     print(f"saved {output}: {model.num_timesteps} steps, {wall:.0f} s, dev success {final['success_rate']:.2f}")

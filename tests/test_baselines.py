@@ -242,3 +242,11 @@ def test_a_row_with_its_own_hyperparameter_file_trains_into_its_own_folder(tmp_p
     assert config["hyperparams_file"].endswith("ppo_log.yml")
     agent = SB3Agent.load(tmp_path / "ppo_log" / "seed3")
     assert np.isfinite(evaluate_policy(agent, paper_cases()[:1], max_steps=20).records[0].metrics.final_error)
+
+
+def test_the_recorded_command_names_the_script_relative_to_the_repository(monkeypatch: pytest.MonkeyPatch) -> None:
+    inside = Path(train.__file__).resolve()
+    monkeypatch.setattr(sys, "argv", [str(inside), "--algo", "ppo", "--seed", "3"])
+    assert train.command_line() == "python baselines/train.py --algo ppo --seed 3"
+    monkeypatch.setattr(sys, "argv", ["/elsewhere/train.py", "--seed", "1"])
+    assert train.command_line() == "python /elsewhere/train.py --seed 1"
