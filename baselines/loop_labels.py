@@ -51,6 +51,7 @@ from underactuated2r.evaluation.loop_policy import BRANCH_SWITCH
 
 __all__ = [
     "LoopFamily",
+    "check_schedule",
     "continuation_labels",
     "loop_family",
     "passive_subgoal",
@@ -307,6 +308,14 @@ def passive_subgoal(x: torch.Tensor, target: torch.Tensor, fraction: float | tor
     return torch.stack([target[:, 0], cg.wrap(x[:, 1] + fraction * remaining)], dim=1)
 
 
+def check_schedule(reach: float, floor: float) -> None:
+    """``ValueError`` naming the field unless ``reach > 0`` (rad) and ``floor`` lies in ``(0, 1]``."""
+    if not reach > 0.0:
+        raise ValueError(f"schedule reach must be > 0 rad, got {reach}")
+    if not 0.0 < floor <= 1.0:
+        raise ValueError(f"schedule floor must lie in (0, 1], got {floor}")
+
+
 def scheduled_fraction(x: torch.Tensor, target: torch.Tensor, reach: float, floor: float) -> torch.Tensor:
     """How far towards the passive joint's target a scheduled label goes, per state ``(B,)``.
 
@@ -314,10 +323,7 @@ def scheduled_fraction(x: torch.Tensor, target: torch.Tensor, reach: float, floo
     target: the whole way within ``reach`` (rad), then a share that falls continuously towards
     ``floor``, so that the remaining distance ``(1 - f) d`` grows with ``d`` but stays below it.
     """
-    if not reach > 0.0:
-        raise ValueError(f"schedule reach must be > 0 rad, got {reach}")
-    if not 0.0 < floor <= 1.0:
-        raise ValueError(f"schedule floor must lie in (0, 1], got {floor}")
+    check_schedule(reach, floor)
     distance = cg.wrap(target[:, 1] - x[:, 1]).abs()
     return floor + (1.0 - floor) * reach / distance.clamp(min=reach)
 

@@ -712,8 +712,10 @@ def main(argv: list[str] | None = None) -> int:
         hp.label_subgoals = tuple(args.subgoals)
     if args.subgoal_schedule is not None:
         reach, floor = args.subgoal_schedule
-        if not reach > 0.0 or not 0.0 < floor <= 1.0:
-            parser.error(f"--subgoal-schedule needs REACH > 0 rad and FLOOR in (0, 1], got {reach:g} {floor:g}")
+        try:
+            ll.check_schedule(reach, floor)
+        except ValueError as error:
+            parser.error(f"--subgoal-schedule: {error}")
         hp.label_schedule = (reach, floor)
     for seed in args.seeds:
         if not 0 <= seed < cg.MAX_SEEDS:
