@@ -112,6 +112,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from underactuated2r._validate import choice, finite, integer, positive
+from underactuated2r.control.actuator_lag import DEFAULT_TIME_CONSTANTS, LagCompensator, LagIdentifier
 from underactuated2r.control.base import OBSERVATION_DIM, Controller
 from underactuated2r.control.delay_identification import DEFAULT_MAX_DELAY_STEPS
 from underactuated2r.control.identification import HEstimator, InertiaEstimator
@@ -317,6 +318,12 @@ class SteeringExpert(Controller):
             model predicts this long (s) later while the expert holds, and the cycle starts
             then at the earliest. A plan that takes longer than its lead and then cannot
             be refined is made again, with a lead twice as long as it took.
+        actuator_time_constant: the drive's first-order lag (s, in [0, 10]) if known: the
+            expert commands its inverse (``underactuated2r.control.actuator_lag``), so the
+            lag applies the torques planned. Default 0: no lag.
+        identify_lag: refine the lag online from exact readings (``LagIdentifier``, candidates
+            ``DEFAULT_TIME_CONSTANTS`` and the one told), starting from
+            ``actuator_time_constant``; True by default. An encoder's readings keep the lag told.
     """
 
     def __init__(
@@ -352,6 +359,8 @@ class SteeringExpert(Controller):
         identify_friction: bool = True,
         objective: str = "time",
         min_period: float | None = None,
+        actuator_time_constant: float = 0.0,
+        identify_lag: bool = True,
     ) -> None:
         super().__init__(dt, torque_limit, speed_scale)
         if params is not None and not isinstance(params, ArmParameters):
@@ -413,6 +422,17 @@ class SteeringExpert(Controller):
             max_delay_steps=max_delay_steps,
         )
         self.inertia_estimator = InertiaEstimator(coefficients[0], coefficients[2])
+        self.told_time_constant = finite("actuator_time_constant (s)", actuator_time_constant, low=0.0, high=10.0)
+        self.lag_compensator = LagCompensator(self.told_time_constant, self.dt, self.torque_limit)
+        self.lag_identifier: LagIdentifier | None = None
+        if choice("identify_lag", identify_lag, (True, False)):
+            candidates = tuple(sorted({*DEFAULT_TIME_CONSTANTS, self.told_time_constant}))
+            identifier = self.front_end.delay_identifier
+            max_delay = identifier.max_delay_steps if identifier is not None else self.front_end.told_delay_steps
+            self.lag_identifier = LagIdentifier(
+                self.params, dt, substeps, time_constants=candidates,
+                initial_time_constant=self.told_time_constant, max_delay_steps=max_delay,
+            )  # fmt: skip
         if self.realtime:
             _warm_up(self.params, self.dt, cfg)
             if library is not None:
@@ -468,7 +488,10 @@ class SteeringExpert(Controller):
             self.diagnostics["nonfinite_observations"] += 1
             self._cycle_corrupted = True
             self.front_end.observe(None)  # the plant still receives this step's (zero) torque
-            self.front_end.commanded(0.0)
+            if self.lag_identifier is not None:
+                self.lag_identifier.observe(None, self.delay_steps)
+                self.lag_identifier.commanded(0.0)
+            self.front_end.commanded(self.lag_compensator.commanded(0.0))
         fault = self.diagnostics["last_fault"]
         faults = self.diagnostics["faults"]
         if fault and (not faults or faults[-1][1] != fault) and len(faults) < 100:
@@ -484,6 +507,10 @@ class SteeringExpert(Controller):
             self.estimator.reset()
             self.inertia_estimator.reset()
             self.front_end.reset()
+            self.lag_compensator.set_time_constant(self.told_time_constant)
+            self.lag_compensator.reset()
+            if self.lag_identifier is not None:
+                self.lag_identifier.reset()
         self._encoder_floor = False
         self._late_plan = False  # a plan would have ended after the episode: the final hold has begun
         self._balancing = False  # the final hold shares the passive joint's drift with joint 1
@@ -498,6 +525,7 @@ class SteeringExpert(Controller):
         self._stop_correcting = False
         self._cycle_corrupted = False
         self._cycle_delay_steps = self.delay_steps
+        self._cycle_time_constant = self.lag_compensator.time_constant
         self._job: _PlanJob | None = None
         self._model_key: tuple[Any, ...] | None = None
         self._model = self.params
@@ -555,17 +583,30 @@ class SteeringExpert(Controller):
         return with_friction
 
     def compute_torque(self, state: FloatArray, target: FloatArray) -> float:
-        state = self.front_end.observe(state)
+        reading = state
+        state = self.front_end.observe(reading)
+        if self.lag_identifier is not None:
+            # The replay needs exact readings; an encoder's are a lost reading to it, as to the delay's.
+            exact = self.front_end.in_use == "exact"
+            delays = self.front_end.delay_identifier
+            rival = float(np.min(delays.costs)) / delays.windows if delays is not None and delays.windows else None
+            tau = self.lag_identifier.observe(reading if exact else None, self.delay_steps, rival)
+            if tau != self.lag_compensator.time_constant:
+                self.lag_compensator.set_time_constant(tau, self.lag_identifier.applied_torque())
+                self.diagnostics["lag_time_constant"] = tau
         # Differenced encoder speeds need long cycles to average over: with an encoder the time objective's
         # period floor rises to ``period`` (4096 counts: 63 % success at the 0.1 s floor). The front end can
         # know that from the first reading, before the first plan, and can take it back at the first move
-        # (exact angles that fitted an encoder's grid by chance): the floor follows it.
-        encoder = self.front_end.in_use == "encoder"
-        if encoder != self._encoder_floor:
-            self._encoder_floor = encoder
+        # (exact angles that fitted an encoder's grid by chance): the floor follows it. A lagging drive needs
+        # the same floor: its inverse commands about tau times the torque's rate beyond the plan, which a
+        # short cycle at the time objective's torque margin does not leave (30 ms at the 0.48 s cycles of
+        # the 0.1 s floor: the tracking saturates and the error stalls near 1e-3 rad).
+        slow = self.front_end.in_use == "encoder" or self.lag_compensator.alpha < 1.0
+        if slow != self._encoder_floor:
+            self._encoder_floor = slow
             floor = self._planner_config.min_period
             self.planner.config = dataclasses.replace(
-                self.planner.config, min_period=max(floor, self.period) if encoder else floor
+                self.planner.config, min_period=max(floor, self.period) if slow else floor
             )
         self._recording = False
         self._step_work = 0.0
@@ -577,15 +618,20 @@ class SteeringExpert(Controller):
             self._job = None
             torque = self._brake(state)
         torque = self._limit(torque)
-        # What the plant receives: the env's action is float32 and clipped to the limit.
-        action = float(np.float32(min(max(torque / self.torque_limit, -1.0), 1.0)))
-        self.front_end.commanded(action * self.torque_limit)
+        # What the drive receives: the env's action is float32 and clipped to the limit; through its lag it
+        # applies ``applied``, which the delay prediction and the identification must see.
+        command = self.lag_compensator.command(torque)
+        action = float(np.float32(min(max(command / self.torque_limit, -1.0), 1.0)))
+        applied = self.lag_compensator.commanded(action * self.torque_limit)
+        if self.lag_identifier is not None:
+            self.lag_identifier.commanded(action * self.torque_limit)
+        self.front_end.commanded(applied)
         if self._recording:
-            self._cycle_torques.append(torque)
+            self._cycle_torques.append(applied if self.lag_compensator.alpha < 1.0 else torque)
         if self.realtime:
             self.diagnostics["step_work"] = self._step_work
             self.diagnostics["max_step_work"] = max(self.diagnostics["max_step_work"], self._step_work)
-        return torque
+        return action * self.torque_limit
 
     def _torque(self, state: FloatArray, target: FloatArray) -> float:
         if self._plan is not None and self._k < self._plan.torques.size:
@@ -798,6 +844,7 @@ class SteeringExpert(Controller):
         self._plan, self._k, self._cycle_states, self._cycle_torques = plan, 0, [], []
         self._cycle_corrupted = False
         self._cycle_delay_steps = self.delay_steps
+        self._cycle_time_constant = self.lag_compensator.time_constant
         self._cycle_start_error = record["start_error"]
         self.diagnostics["mode"] = "steer"
 
@@ -1005,11 +1052,16 @@ class SteeringExpert(Controller):
         record["end_deviation"] = float(np.max(np.abs(state_deviation(state, plan.states[-1]))))
         # States predicted through a delay that changed mid-cycle mix two models of the loop: they teach nothing.
         delay_changed = self.delay_steps != self._cycle_delay_steps
+        lag_changed = self.lag_compensator.time_constant != self._cycle_time_constant
         if self.identify and self._cycle_corrupted:
             self.diagnostics["last_fault"] = "cycle had non-finite observations: not used for identification"
         elif self.identify and delay_changed:
             self.diagnostics["last_fault"] = (
                 "the loop delay was identified during the cycle: not used for identification"
+            )
+        elif self.identify and lag_changed:
+            self.diagnostics["last_fault"] = (
+                "the actuator lag was identified during the cycle: not used for identification"
             )
         elif self.identify:
             if measured.shape == plan.states.shape:
@@ -1025,7 +1077,7 @@ class SteeringExpert(Controller):
                     self.diagnostics["last_fault"] = estimator.last_fault
                     estimator.last_fault = ""
         self.diagnostics["H_estimate"] = self.H_estimate
-        if not plan.via and not delay_changed:
+        if not plan.via and not delay_changed and not lag_changed:
             self._stop_correcting = end_error >= 0.5 * self._cycle_start_error
         self._plan, self._cycle_states = None, []
 
