@@ -45,7 +45,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from underactuated2r._validate import finite, finite_array, integer
-from underactuated2r.model import STATE_DIM, ArmParameters, step_into, validate_integration
+from underactuated2r.model import STATE_DIM, ArmParameters, step_batch_into, validate_integration
 
 __all__ = ["DEFAULT_TIME_CONSTANTS", "LagCompensator", "LagIdentifier", "lag_responsiveness"]
 
@@ -229,13 +229,14 @@ class LagIdentifier:
         applied = np.array(history[len(history) - m - d : len(history) - d]).T  # (candidates, m)
         if np.max(np.abs(applied - applied[0])) <= INFORMATIVE_TORQUE:
             return self.time_constant
-        state, out = np.empty(STATE_DIM), np.empty(STATE_DIM)
-        for c in range(self.time_constants.size):
-            state[:] = start
-            for u in applied[c]:
-                step_into(self._coefficients, state, float(u), self.dt, self.substeps, out)
-                state, out = out, state
-            self.costs[c] += float(np.sum(_wrap(end[:2] - state[:2]) ** 2))
+        states = np.ascontiguousarray(np.broadcast_to(start, (self.time_constants.size, STATE_DIM)))
+        out = np.empty_like(states)
+        for k in range(m):
+            step_batch_into(
+                self._coefficients, states, np.ascontiguousarray(applied[:, k]), self.dt, self.substeps, out
+            )
+            states, out = out, states
+        self.costs += np.sum(_wrap(end[:2] - states[:, :2]) ** 2, axis=1)
         self.windows += 1
         self._decide(rival_cost)
         return self.time_constant
