@@ -28,8 +28,11 @@ torque acts, through the torques it has already commanded (Smith-predictor style
 ``identify_delay`` (default) it also finds the delay itself from exact readings, starting
 from the one told (``underactuated2r.control.delay_identification``): a delayed drive and a
 late sensor are both found within the first cycle, typically after 40 steps of
-motion. A cycle during which the estimate changed feeds no identification and cannot stop
-the correction cycles.
+motion. A first-order actuator lag (``actuator_time_constant``, or found with
+``identify_lag``, the default: ``underactuated2r.control.actuator_lag``) is inverted in the
+commands, so the drive applies the torque planned; while one is in use no cycle is shorter
+than ``period``. A cycle during which either estimate changed feeds no identification and
+cannot stop the correction cycles.
 
 **Dead band.** No correction cycle starts for an error the sensors cannot resolve: the
 expert holds when every joint's error lies within the larger of the hold tolerance and
