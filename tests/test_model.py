@@ -240,3 +240,25 @@ def test_block_lanes_are_independent() -> None:
     singles = np.array([model.step(P, xi, ti, 0.01, 8) for xi, ti in zip(x, tau, strict=True)])
     assert np.array_equal(batch, singles)
     assert np.array_equal(reversed_batch, singles)
+
+
+def test_without_friction_one_acceleration_plan_traces_one_path_at_every_period() -> None:
+    # u(s) = p(s) / T^2 in s = t / T: the arm has no gravity and no time scale of its own, so the
+    # path in s is the same at every T and the speeds scale as 1 / T. Passive-joint friction has a
+    # time scale (b2 dq2 against inertia ddq2), and the identity must break with it.
+    rng = np.random.default_rng(11)
+    coefficients = rng.uniform(-12.0, 12.0, 6)
+    x0 = np.array([0.3, 1.1, 0.0, 0.0])
+
+    def paths(params: ArmParameters) -> dict[float, np.ndarray]:
+        return {
+            T: model.integrate_acceleration_polynomial(params, x0, coefficients / T**2, T, 400, record_every=4)
+            for T in (0.8, 2.0)
+        }
+
+    free = paths(ArmParameters())
+    assert np.ptp(free[0.8][:, 1]) > 0.1  # the passive joint really moves
+    np.testing.assert_allclose(free[0.8][:, :2], free[2.0][:, :2], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(0.8 * free[0.8][:, 2:], 2.0 * free[2.0][:, 2:], rtol=0, atol=1e-9)
+    rubbing = paths(ArmParameters().replace(b2=0.02))
+    assert np.max(np.abs(rubbing[0.8][:, 1] - rubbing[2.0][:, 1])) > 1e-4

@@ -327,8 +327,11 @@ class Underactuated2RCycleEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]])
     ``ValueError``); it is not stretched per cycle as the expert's is. The coefficients
     live in normalised time: without friction, the path a given action traces does not
     depend on ``T``, and its torques scale as ``1 / T^2``. A longer period thus makes the
-    same action cheaper and slower; a policy is tied to the period it was trained with,
-    which ``config.yml`` of a cycle-level agent records. With a non-default period the
+    same action cheaper and slower. A policy is trained at one period, which ``config.yml``
+    of a cycle-level agent records; at another period ``T`` its observed speeds, scaled by
+    ``T / T_trained``, are those of the maneuver it was trained on, so it steers a slower
+    copy of it, up to the control-step discretisation (``benchmarks/loop_periods.py``
+    measures the loop policies so). With a non-default period the
     episode still has 10 cycles; pass ``max_episode_steps`` to ``gym.make`` to change that.
 
     ## Version History
