@@ -514,7 +514,7 @@ class SteeringExpert(Controller):
             self.lag_compensator.reset()
             if self.lag_identifier is not None:
                 self.lag_identifier.reset()
-        self._encoder_floor = False
+        self._raised_floor = False  # the period floor of an encoder or a lagging drive is in force
         self._late_plan = False  # a plan would have ended after the episode: the final hold has begun
         self._balancing = False  # the final hold shares the passive joint's drift with joint 1
         self._cycle_torques: list[float] = []
@@ -605,8 +605,8 @@ class SteeringExpert(Controller):
         # short cycle at the time objective's torque margin does not leave (30 ms at the 0.48 s cycles of
         # the 0.1 s floor: the tracking saturates and the error stalls near 1e-3 rad).
         slow = self.front_end.in_use == "encoder" or self.lag_compensator.alpha < 1.0
-        if slow != self._encoder_floor:
-            self._encoder_floor = slow
+        if slow != self._raised_floor:
+            self._raised_floor = slow
             floor = self._planner_config.min_period
             self.planner.config = dataclasses.replace(
                 self.planner.config, min_period=max(floor, self.period) if slow else floor
