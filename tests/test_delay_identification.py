@@ -5,6 +5,7 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import pytest
+from drive_signals import START, torque_sequence
 
 import underactuated2r  # noqa: F401  (registers the env)
 from underactuated2r import ENV_ID, SteeringExpert
@@ -13,16 +14,6 @@ from underactuated2r.control.state_estimation import SensorFrontEnd
 from underactuated2r.envs.perturbations import apply_perturbations
 from underactuated2r.model import ArmParameters
 from underactuated2r.tasks import paper_cases
-
-START = {"initial_state": [0.3, 1.0, 0.0, 0.0], "target": [0.0, 1.0]}
-
-
-def torque_sequence(n: int, seed: int) -> np.ndarray:
-    """A smooth, seeded torque profile (N m) like a steering cycle's: a few sines of random phase."""
-    rng = np.random.default_rng(seed)
-    t = np.arange(n) * 0.01
-    amplitudes, frequencies, phases = rng.uniform(0.3, 1.5, 3), rng.uniform(0.5, 3.0, 3), rng.uniform(0, 2 * np.pi, 3)
-    return np.sum(amplitudes * np.sin(2 * np.pi * frequencies * t[:, None] + phases), axis=1)
 
 
 def delayed_readings(torques: np.ndarray, *, action_delay: int = 0, observation_delay: int = 0, params=None):
