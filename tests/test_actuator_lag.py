@@ -5,7 +5,7 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import pytest
-from drive_signals import START, torque_sequence
+from drive_signals import plant_states, torque_sequence
 
 import underactuated2r  # noqa: F401  (registers the env)
 from underactuated2r import ENV_ID, SteeringExpert
@@ -19,17 +19,7 @@ from underactuated2r.tasks import paper_cases
 def run_plant(commands: np.ndarray, *, time_constant: float | None = None, action_delay: int = 0,
               params: ArmParameters | None = None) -> np.ndarray:  # fmt: skip
     """The plant's states (one per command, and the first) behind a lagging and delayed drive."""
-    env = apply_perturbations(
-        gym.make(ENV_ID, params=params or ArmParameters()), time_constant=time_constant, action_delay=action_delay
-    )
-    limit = env.unwrapped.torque_limit
-    env.reset(seed=0, options=START)
-    history = [env.unwrapped.state.copy()]
-    for u in commands:
-        env.step(np.array([u / limit], dtype=np.float32))
-        history.append(env.unwrapped.state.copy())
-    env.close()
-    return np.asarray(history)
+    return plant_states(commands, params, time_constant=time_constant, action_delay=action_delay)
 
 
 def test_the_discrete_lag_samples_the_continuous_step_response() -> None:

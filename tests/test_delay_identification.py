@@ -5,7 +5,7 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import pytest
-from drive_signals import START, torque_sequence
+from drive_signals import plant_states, torque_sequence
 
 import underactuated2r  # noqa: F401  (registers the env)
 from underactuated2r import ENV_ID, SteeringExpert
@@ -18,20 +18,7 @@ from underactuated2r.tasks import paper_cases
 
 def delayed_readings(torques: np.ndarray, *, action_delay: int = 0, observation_delay: int = 0, params=None):
     """The plant's states through a delayed drive or a late sensor, one reading per commanded torque."""
-    env = apply_perturbations(
-        gym.make(ENV_ID, params=params or ArmParameters()),
-        action_delay=action_delay,
-        observation_delay=observation_delay,
-    )
-    limit = env.unwrapped.torque_limit
-    env.reset(seed=0, options=START)
-    plant = env.unwrapped
-    history = [plant.state.copy()]
-    for u in torques:
-        env.step(np.array([u / limit], dtype=np.float32))
-        history.append(plant.state.copy())
-    env.close()
-    history = np.asarray(history)
+    history = plant_states(torques, params, action_delay=action_delay, observation_delay=observation_delay)
     if observation_delay:  # the reading at step k is the state at k - d; the first d readings repeat the start
         history = np.concatenate([np.repeat(history[:1], observation_delay, axis=0), history[:-observation_delay]])
     return history
@@ -71,15 +58,7 @@ def test_a_mismatched_model_without_delay_keeps_zero() -> None:
 
 def test_an_actuator_lag_is_no_whole_step_delay_and_keeps_zero() -> None:
     torques = torque_sequence(300, seed=4)
-    env = apply_perturbations(gym.make(ENV_ID), time_constant=0.03)
-    limit = env.unwrapped.torque_limit
-    env.reset(seed=0, options=START)
-    readings = [env.unwrapped.state.copy()]
-    for u in torques:
-        env.step(np.array([u / limit], dtype=np.float32))
-        readings.append(env.unwrapped.state.copy())
-    env.close()
-    identifier = identify(np.asarray(readings), torques)
+    identifier = identify(plant_states(torques, time_constant=0.03), torques)
     assert identifier.delay_steps == 0
     assert int(np.argmin(identifier.costs)) > 0  # a delay does explain a lag better than none, but not decisively
 
