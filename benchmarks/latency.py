@@ -183,7 +183,7 @@ def main() -> None:
     parser.add_argument("--n", type=int, default=100, help="random evaluation tasks for (a), (b)")
     parser.add_argument("--n-mismatch", type=int, default=50, help="mismatch tasks for (d)")
     parser.add_argument("--n-trade-off", type=int, default=30, help="random tasks for (e), plus the paper cases")
-    parser.add_argument("--budgets", type=float, nargs="+", default=[1.0, 1.5, 2.0, 3.0])
+    parser.add_argument("--budgets", type=float, nargs="+", default=[1.5, 2.5, 3.5, 5.0])
     args = parser.parse_args()
     if args.quick:
         args.n, args.n_mismatch, args.n_trade_off = 10, 5, 5

@@ -60,6 +60,25 @@ def test_a_failed_plan_is_counted_and_reported(monkeypatch: pytest.MonkeyPatch) 
     assert expert.diagnostics["mode"] == "brake"
 
 
+def test_each_retry_after_a_failed_plan_searches_longer_until_a_cycle_starts(monkeypatch: pytest.MonkeyPatch) -> None:
+    env = gym.make("Underactuated2R-v0")
+    expert = SteeringExpert.from_env(env)
+    failed = CyclePlan(False, "no candidate converged", np.zeros(8), 1.0, np.zeros(4))
+    plan = expert.planner.plan
+    retries: list[int] = []
+
+    def fail_twice(*args, retry: int = 0, **kwargs):
+        retries.append(retry)
+        return failed if len(retries) <= 2 else plan(*args, retry=retry, **kwargs)
+
+    monkeypatch.setattr(expert.planner, "plan", fail_twice)
+    # Two brakes of 30 steps, then a cycle of at most 1 s, then a correction cycle if the error calls for one.
+    drive(expert, env, 300, CASE1)
+    assert retries[:3] == [0, 1, 2]
+    assert expert.diagnostics["planner_failures"] == 2
+    assert all(r == 0 for r in retries[3:])  # a cycle started: the next plan searches as usual
+
+
 def test_torque_saturation_is_respected_and_reported() -> None:
     env = gym.make("Underactuated2R-v0", torque_limit=0.4)
     expert = SteeringExpert.from_env(env)

@@ -18,6 +18,7 @@ from underactuated2r.control.planner import (
     with_inertias,
 )
 from underactuated2r.model import ArmParameters, integrate_acceleration_polynomial, rollout_acceleration_polynomial_zoh
+from underactuated2r.tasks import random_suite
 
 PARAMS = ArmParameters()
 
@@ -76,6 +77,50 @@ def test_period_is_stretched_under_a_small_torque_limit() -> None:
     plan = pl.plan(np.array([0.0, 1.1, 0.0, 0.0]), np.array([0.5, 0.8]))
     assert plan.success and plan.period > 1.0
     assert plan.peak_torque <= 0.95 + 1e-9
+
+
+def _lands_on_target(plan, x0: np.ndarray, target: np.ndarray) -> None:
+    """Independently of the planner: the plan, executed at the env's integration, lands at rest on ``target``."""
+    coeffs = plan.coefficients @ basis_matrix(8) / plan.period**2
+    states, torques = rollout_acceleration_polynomial_zoh(PARAMS, x0, coeffs, plan.period, 0.01, 8)
+    assert np.max(np.abs(np.cos(states[-1, :2] - target) - 1.0)) < 1e-10
+    assert np.max(np.abs(states[-1, 2:])) < 1e-5
+    assert np.max(np.abs(torques)) <= 5.0
+
+
+# Development tasks (seed 501) near the folded arm, |theta2| > 2.3 rad, where the coarse search converges slowly.
+FOLDED = random_suite(315, 501)
+
+
+def test_the_search_extension_solves_what_the_plain_search_misses() -> None:
+    task = FOLDED[314]
+    x0, target = np.asarray(task.initial_state, float), np.asarray(task.target, float)
+    library = default_library(PARAMS.H)
+    plain = CyclePlanner(PARAMS, 0.01, 5.0, config=PlannerConfig(extension_iterations=0), library=library)
+    extended = CyclePlanner(PARAMS, 0.01, 5.0, library=library)  # the default extension
+    assert not plain.plan(x0, target).success
+    plan = extended.plan(x0, target)
+    assert plan.success and not plan.via, plan.reason
+    _lands_on_target(plan, x0, target)
+
+
+def test_a_retry_searches_longer_and_solves_what_the_first_search_missed() -> None:
+    task = FOLDED[93]
+    x0, target = np.asarray(task.initial_state, float), np.asarray(task.target, float)
+    library = default_library(PARAMS.H)
+    # Fresh planners draw the same random starts: only the retry's longer search differs.
+    assert not CyclePlanner(PARAMS, 0.01, 5.0, library=library).plan(x0, target).success
+    plan = CyclePlanner(PARAMS, 0.01, 5.0, library=library).plan(x0, target, retry=1)
+    assert plan.success, plan.reason
+    _lands_on_target(plan, x0, plan.goal[:2])
+
+
+def test_retry_and_extension_are_validated() -> None:
+    pl = CyclePlanner(PARAMS, 0.01, 5.0, library=None)
+    with pytest.raises(ValueError, match="retry"):
+        pl.plan(np.zeros(4), np.array([0.5, 0.8]), retry=-1)
+    with pytest.raises(ValueError, match="extension_iterations"):
+        PlannerConfig(extension_iterations=-1)
 
 
 def test_solver_failure_is_reported_not_raised() -> None:

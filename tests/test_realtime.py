@@ -31,7 +31,7 @@ from underactuated2r.tasks import Task, paper_cases, random_suite
 PARAMS = ArmParameters()
 CASE1 = paper_cases()[0]
 # A tuning task (seed < 10_000) whose first plans stop at intermediate targets on the exact model.
-VIA_TASK = random_suite(19, 3000)[18]
+VIA_TASK = random_suite(39, 3000)[38]
 # The most work one call may add beyond its budget: one kernel call of one row, and one iteration's algebra.
 EXACT = ShootingProblem(PARAMS, 0.01, 4, 8, 1.0)
 OVERSHOOT = EXACT.call_cost + EXACT.row_cost + ITERATION_OVERHEAD_WORK

@@ -14,7 +14,8 @@ Every cycle (iterative steering):
    (``underactuated2r.control.identification``) for the next plan.
 
 Inside a tight tolerance and at rest the expert holds still. When no plan is found it
-brakes joint 1 to rest and tries again; it never raises in the middle of an episode.
+brakes joint 1 to rest and tries again, each retry with a longer search (``retry`` of
+``CyclePlanner.plan_steps``); it never raises in the middle of an episode.
 
 **Sensors and delay.** Each measurement goes through
 ``underactuated2r.control.state_estimation.SensorFrontEnd`` first. Exact state passes
@@ -140,6 +141,7 @@ from underactuated2r.model import (
     BLOCK_EVALUATION_NS,
     ArmParameters,
     step,
+    step_batch_into,
     torque_for_acceleration,
     validate_friction_stiffness,
 )
@@ -195,6 +197,8 @@ def _warm_up(params: ArmParameters, dt: float, config: PlannerConfig) -> None:
     joint_errors(x, np.zeros(2))
     torque_for_acceleration(params, x, 0.0)
     step(params, x, 0.0, dt, config.substeps)
+    states = np.zeros((2, 4))  # the lag identifier's replay
+    step_batch_into(params.coefficients(), states, np.zeros(2), dt, config.substeps, np.empty_like(states))
     for coarse_steps in (2, 0):
         problem = ShootingProblem(params, dt, config.substeps, config.n_basis, 2 * dt, coarse_steps)
         run_to_end(problem.residual_steps(np.zeros((2, 4)), x, np.zeros((2, config.n_basis)), PlanningWork(1e12)))
@@ -306,8 +310,9 @@ class SteeringExpert(Controller):
             grid, so the first cycle is planned with the raised floor and the encoder's
             dead band too.
         planning_budget: planning work per control step, in milliseconds of the model's
-            estimated kernel time (counted, not timed; one estimated millisecond took about
-            2 ms of CPU time on the project's shared 2-core Xeon).
+            estimated kernel time (counted, not timed; one estimated millisecond took a median
+            1.1 to 1.6 ms of CPU time on the project's shared 2-core Xeon, with another process
+            on the second core).
         refine_iterations: at most this many Gauss-Newton iterations (one rollout each) at a
             cycle start, from the measured state on the current model; 0 tracks the plan as
             made with TVLQR.
@@ -349,7 +354,7 @@ class SteeringExpert(Controller):
         horizon_steps: int | None = None,
         seed: int = 0,
         realtime: bool = False,
-        planning_budget: float = 1.5,
+        planning_budget: float = 2.5,
         refine_iterations: int = 8,
         refine_tolerance: float = 1e-6,
         max_catch_ups: int = 5,
@@ -524,6 +529,7 @@ class SteeringExpert(Controller):
         self._k = 0
         self._cycle_states: list[FloatArray] = []
         self._brake_left = 0
+        self._failed_in_row = 0  # plans from measured states that failed since the last cycle started
         self._last_start_error = math.inf
         self._stop_correcting = False
         self._cycle_corrupted = False
@@ -798,7 +804,7 @@ class SteeringExpert(Controller):
         self._guard_estimate()
         H = self.H_estimate
         model = self.model()
-        plan = self.planner.plan(state, target, model=model)
+        plan = self.planner.plan(state, target, model=model, retry=self._failed_in_row)
         if plan.success and not self._ends_in_time(plan):
             return self._hold_late(state, target)
         record = self._cycle_record(state, target, plan, H)
@@ -828,6 +834,7 @@ class SteeringExpert(Controller):
 
     def _plan_failed(self, state: FloatArray, plan: CyclePlan) -> float:
         self.diagnostics["planner_failures"] += 1
+        self._failed_in_row += 1
         self.diagnostics["last_fault"] = f"planner failed ({plan.reason}): braking, retry in {self.brake_steps} steps"
         self._brake_left = self.brake_steps - 1
         self.diagnostics["mode"] = "brake"
@@ -845,6 +852,7 @@ class SteeringExpert(Controller):
             gains = tvlqr_gains(model, plan.states, plan.torques, self.dt, self.planner.config.substeps, self.tracking)
         self._gains = gains
         self._plan, self._k, self._cycle_states, self._cycle_torques = plan, 0, [], []
+        self._failed_in_row = 0
         self._cycle_corrupted = False
         self._cycle_delay_steps = self.delay_steps
         self._cycle_time_constant = self.lag_compensator.time_constant
@@ -857,7 +865,15 @@ class SteeringExpert(Controller):
         self, state: FloatArray, target: FloatArray, model: ArmParameters, ahead: bool, lead: int = 0
     ) -> _PlanJob:
         work = PlanningWork(self.planning_budget * 1e6)
-        steps = self._job_steps(state, target, model, work, lead, AHEAD_MINIMAX_ITERATIONS if ahead else None)
+        steps = self._job_steps(
+            state,
+            target,
+            model,
+            work,
+            lead,
+            AHEAD_MINIMAX_ITERATIONS if ahead else None,
+            0 if ahead else self._failed_in_row,
+        )
         return _PlanJob(steps, work, model, self.step_count, ahead, lead)
 
     def _measured_job(self, state: FloatArray, target: FloatArray, lead: int | None = None) -> _PlanJob:
@@ -874,12 +890,13 @@ class SteeringExpert(Controller):
         work: PlanningWork,
         lead: int,
         minimax_iterations: int | None = None,
+        retry: int = 0,
     ) -> Generator[None, None, tuple[CyclePlan, FloatArray, FloatArray]]:
         """The start state, the plan, its TVLQR gains (in a call with room for them), its sensitivity."""
         if lead:
             state = yield from self._predict_hold(state, lead, model, work)
         plan = yield from self.planner.plan_steps(
-            state, target, model=model, work=work, minimax_iterations=minimax_iterations
+            state, target, model=model, work=work, minimax_iterations=minimax_iterations, retry=retry
         )
         if not plan.success:
             return plan, np.zeros((0, 4)), np.zeros((4, 0))

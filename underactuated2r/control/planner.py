@@ -165,6 +165,10 @@ class PlannerConfig:
         min_period: the shortest period (s) of the ``"time"`` objective (the floor).
         tolerance: shooting residual accepted (rad, and rad for speed times ``T``).
         max_iterations: LM iterations per solve.
+        extension_iterations: when no start of a coarse search converged, the closest
+            ``polish_count`` go on for this many more iterations (0: none). On 35 hard
+            development tasks (initial plans that failed or needed an intermediate target,
+            all with ``|theta2| > 2.3`` rad) 80 solved 26 where none solved 21, for 30 % more time.
         coarse_steps: RK4 steps per period of the continuous model used for the search.
         coarse_tolerance: residual at which a coarse solution is handed to the exact polish.
         polish_count: how many coarse solutions are polished on the exact discrete flow.
@@ -193,6 +197,7 @@ class PlannerConfig:
     min_period: float = 0.1
     minimax_candidates: int = 1
     minimax_iterations: int = 60
+    extension_iterations: int = 80
 
     def __post_init__(self) -> None:
         choice("PlannerConfig.objective", self.objective, OBJECTIVES)
@@ -204,6 +209,7 @@ class PlannerConfig:
         finite("PlannerConfig.min_period", self.min_period, low=0.0, high=100.0, low_open=True)
         integer("PlannerConfig.minimax_candidates", self.minimax_candidates, low=1, high=100)
         integer("PlannerConfig.minimax_iterations", self.minimax_iterations, low=0, high=1000)
+        integer("PlannerConfig.extension_iterations", self.extension_iterations, low=0, high=10_000)
 
 
 @dataclass
@@ -262,14 +268,21 @@ def select_plan(objective: str, torques: FloatArray, period: float, dt: float, l
     return int(np.flatnonzero(feasible)[np.argmin(effort[feasible])])
 
 
+# The fixed costs below are the CPU time the Python around the kernels takes on the project's 2-core
+# Xeon (solve_batch_steps and residual_steps at 1 to 30 rows, measured). Without them a real-time
+# call's charge would bound its kernel work but not its length: small batches are mostly overhead.
 #: Work (estimated ns, like the kernel costs) of one solver iteration's dense algebra and bookkeeping.
-ITERATION_OVERHEAD_WORK = 40_000.0
+ITERATION_OVERHEAD_WORK = 150_000.0
+#: A retried plan's search runs ``1 + RETRY_ITERATION_GROWTH * retry`` times the iterations (``plan_steps``).
+RETRY_ITERATION_GROWTH = 2
+#: The retry level beyond which the search grows no more.
+MAX_RETRY_LEVEL = 3
 #: Work of one kernel call's Python wrapper (validation, broadcasting, dispatch).
-KERNEL_CALL_WORK = 10_000.0
+KERNEL_CALL_WORK = 100_000.0
 #: Work per control step of one exact-rollout kernel call that does not depend on its rows.
 ZOH_STEP_CALL_WORK = 300.0
 #: Work of one iteration of Lawson's algorithm in a minimax step (a few small dense products and a 4 x 4 solve).
-LAWSON_ITERATION_WORK = 20_000.0
+LAWSON_ITERATION_WORK = 70_000.0
 #: Lawson iterations per minimax step.
 LAWSON_ITERATIONS = 30
 #: Chord iterations that bring a minimax step back onto the solution set of the cycle equations.
@@ -668,14 +681,17 @@ class CyclePlanner:
         previous: FloatArray | None = None,
         model: ArmParameters | None = None,
         minimax_iterations: int | None = None,
+        retry: int = 0,
     ) -> CyclePlan:
         """Solve one cycle from ``state`` (4,) towards ``target`` (2,). Never raises on a hard problem.
 
         ``H`` overrides the model's passive-joint constant; ``model`` replaces the model;
-        ``minimax_iterations`` the config's (see ``plan_steps``).
+        ``minimax_iterations`` the config's; ``retry`` the failed plans before this one (see ``plan_steps``).
         """
         started = time.perf_counter()
-        plan = run_to_end(self.plan_steps(state, target, H, previous, model, minimax_iterations=minimax_iterations))
+        plan = run_to_end(
+            self.plan_steps(state, target, H, previous, model, minimax_iterations=minimax_iterations, retry=retry)
+        )
         plan.solve_time = time.perf_counter() - started
         return plan
 
@@ -688,6 +704,7 @@ class CyclePlanner:
         model: ArmParameters | None = None,
         work: PlanningWork | None = None,
         minimax_iterations: int | None = None,
+        retry: int = 0,
     ) -> Generator[None, None, CyclePlan]:
         """``plan`` as a resumable computation: it pauses whenever ``work``'s call budget is spent.
 
@@ -696,22 +713,27 @@ class CyclePlanner:
         state it returns exactly ``plan``'s result; ``solve_time`` is left to the caller.
         ``minimax_iterations`` replaces the config's for this plan (a caller with a
         deadline, such as a plan made ahead of its cycle, spends less on the descent).
+        ``retry`` counts the plans from this state that failed before: each one multiplies
+        the search's iterations by ``1 + RETRY_ITERATION_GROWTH`` more (up to
+        ``MAX_RETRY_LEVEL``), since a plain retry from the same state at rest repeats a search
+        that converged too slowly (near the folded arm).
         """
         work = work or PlanningWork()
         if minimax_iterations is not None:
             minimax_iterations = integer("minimax_iterations", minimax_iterations, low=0, high=1000)
+        growth = 1 + RETRY_ITERATION_GROWTH * min(integer("retry", retry, low=0), MAX_RETRY_LEVEL)
         x0 = np.asarray(state, dtype=np.float64).reshape(4)
         if model is None:
             model = self.params if H is None or H == self.params.H else with_H(self.params, H)
         goal = self.goal(x0, np.asarray(target, dtype=np.float64))
-        plan = yield from self._solve(model, x0, goal, previous, work, minimax_iterations)
+        plan = yield from self._solve(model, x0, goal, previous, work, minimax_iterations, growth)
         if not plan.success:
             # Intermediate targets: part of the way first (continuation over the error), then the rest next cycle.
             for fraction in (0.5, 0.25):
                 via = x0.copy()
                 via[2:] = 0.0
                 via[:2] += fraction * (goal[:2] - x0[:2])
-                trial = yield from self._solve(model, x0, via, None, work, minimax_iterations)
+                trial = yield from self._solve(model, x0, via, None, work, minimax_iterations, growth)
                 trial.candidates += plan.candidates
                 if trial.success:
                     trial.via, trial.reason = True, f"intermediate target at {fraction:.2f} of the error"
@@ -815,15 +837,31 @@ class CyclePlanner:
         starts: FloatArray,
         period: float,
         work: PlanningWork,
+        growth: int = 1,
     ) -> Generator[None, None, tuple[FloatArray, FloatArray, FloatArray, FloatArray, int]]:
-        """Coarse search from every start, exact polish of the lowest-norm few; returns the exact solutions."""
+        """Coarse search from every start, exact polish of the lowest-norm few; returns the exact solutions.
+
+        ``growth`` multiplies the coarse search's iterations and its extension (a retry's).
+        """
         cfg = self.config
         coarse = ShootingProblem(model, self.dt, cfg.substeps, cfg.n_basis, period, cfg.coarse_steps)
         a, norm, its = yield from solve_batch_steps(
-            coarse, x0, goal, starts, cfg.coarse_tolerance, cfg.max_iterations, work
+            coarse, x0, goal, starts, cfg.coarse_tolerance, growth * cfg.max_iterations, work
         )
         ok = np.flatnonzero(norm <= cfg.coarse_tolerance)
         empty = np.zeros((0, cfg.n_basis))
+        if ok.size == 0 and cfg.extension_iterations > 0:
+            # Near the folded arm (|theta2| > 2.3 rad) the search converges slowly rather than not at all:
+            # the closest few go on, far cheaper than more starts (which find no more solutions there).
+            closest = np.flatnonzero(np.isfinite(norm))
+            closest = closest[np.argsort(norm[closest])[: cfg.polish_count]]
+            if closest.size:
+                a_more, norm_more, its_more = yield from solve_batch_steps(
+                    coarse, x0, goal, a[closest], cfg.coarse_tolerance, growth * cfg.extension_iterations, work
+                )
+                its += its_more
+                a, norm = a_more, norm_more
+                ok = np.flatnonzero(norm <= cfg.coarse_tolerance)
         if ok.size == 0:
             return empty, np.zeros(0), np.zeros((0, 0, 4)), np.zeros((0, 0)), its
         # ||a||^2 tracks the effort (the Legendre terms are nearly orthogonal): polish the cheapest.
@@ -846,10 +884,11 @@ class CyclePlanner:
         previous: FloatArray | None,
         work: PlanningWork,
         minimax_iterations: int | None = None,
+        growth: int = 1,
     ) -> Generator[None, None, CyclePlan]:
         if self.config.objective == "time":
-            return (yield from self._solve_time(model, x0, goal, previous, work, minimax_iterations))
-        return (yield from self._solve_effort(model, x0, goal, previous, work))
+            return (yield from self._solve_time(model, x0, goal, previous, work, minimax_iterations, growth))
+        return (yield from self._solve_effort(model, x0, goal, previous, work, growth))
 
     def _solve_time(
         self,
@@ -859,6 +898,7 @@ class CyclePlanner:
         previous: FloatArray | None,
         work: PlanningWork,
         minimax_iterations: int | None = None,
+        growth: int = 1,
     ) -> Generator[None, None, CyclePlan]:
         """The least-normalised-peak solution, improved by minimax descent, at the shortest period that fits.
 
@@ -876,7 +916,7 @@ class CyclePlanner:
             if starts.shape[0] == 0:
                 continue
             total_candidates += starts.shape[0]
-            a, _, states, torques, its = yield from self._converge(model, x0, goal, starts, reference, work)
+            a, _, states, torques, its = yield from self._converge(model, x0, goal, starts, reference, work, growth)
             total_iterations += its
             if a.shape[0] == 0:
                 continue
@@ -1019,7 +1059,13 @@ class CyclePlanner:
         return a, tau, iterations
 
     def _solve_effort(
-        self, model: ArmParameters, x0: FloatArray, goal: FloatArray, previous: FloatArray | None, work: PlanningWork
+        self,
+        model: ArmParameters,
+        x0: FloatArray,
+        goal: FloatArray,
+        previous: FloatArray | None,
+        work: PlanningWork,
+        growth: int = 1,
     ) -> Generator[None, None, CyclePlan]:
         cfg = self.config
         limit = cfg.torque_margin * self.torque_limit
@@ -1029,7 +1075,7 @@ class CyclePlanner:
             if starts.shape[0] == 0:
                 continue
             total_candidates += starts.shape[0]
-            a, norm, states, torques, its = yield from self._converge(model, x0, goal, starts, period, work)
+            a, norm, states, torques, its = yield from self._converge(model, x0, goal, starts, period, work, growth)
             total_iterations += its
             if a.shape[0] == 0:
                 continue
