@@ -176,10 +176,11 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 
-#: Work (estimated ns, as ``PlanningWork`` counts it) of one step of the TVLQR Riccati recursion in Python.
-RICCATI_STEP_WORK = 4_000.0
-#: Work of one predicted control step of the held arm (a computed torque and one model step, in Python).
-PREDICTION_STEP_WORK = 15_000.0
+#: Work (estimated ns, as ``PlanningWork`` counts it) of one step of the TVLQR Riccati recursion in Python
+#: (35 us of CPU per step measured on the project's 2-core Xeon, Jacobians included).
+RICCATI_STEP_WORK = 35_000.0
+#: Work of one predicted control step of the held arm (a computed torque and one model step, in Python; 55 us measured).
+PREDICTION_STEP_WORK = 55_000.0
 
 
 _WARMED: set[tuple[int, int]] = set()
