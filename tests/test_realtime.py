@@ -117,6 +117,19 @@ def test_predict_never_runs_a_whole_plan(monkeypatch: pytest.MonkeyPatch) -> Non
     assert np.all(run["torques"][:delay] == 0.0)  # the arm starts at rest and is held there
 
 
+def test_the_gains_of_a_long_plan_are_spread_over_calls() -> None:
+    # At 0.5 N m the period stretches to about 2 s: the Riccati recursion alone is several budgets of work.
+    rt = SteeringExpert(params=PARAMS, horizon_steps=1000, realtime=True, torque_limit=0.5)
+    run = drive(rt, CASE1, 400, env_kwargs={"torque_limit": 0.5})
+    first = rt.diagnostics["cycles"][0]
+    assert first["success"] and first["period"] >= 1.5
+    budget = rt.planning_budget * 1e6
+    steps = round(first["period"] / rt.dt)
+    assert steps * expert_module.RICCATI_STEP_WORK > 2 * budget
+    linearisation = steps * 40.0 * 4 * expert_module.BLOCK_EVALUATION_NS
+    assert run["work"].max() <= budget + max(OVERSHOOT, expert_module.RICCATI_STEP_WORK, linearisation)
+
+
 def test_the_first_cycle_is_the_synchronous_cycle_delayed() -> None:
     sync = drive(make_expert(realtime=False), CASE1, 101)
     rt_expert = make_expert()

@@ -135,7 +135,7 @@ from underactuated2r.control.planner import (
     with_inertias,
 )
 from underactuated2r.control.state_estimation import SensorFrontEnd
-from underactuated2r.control.tracking import TrackingWeights, state_deviation, tvlqr_gains
+from underactuated2r.control.tracking import TrackingWeights, state_deviation, tvlqr_gains, tvlqr_gains_steps
 from underactuated2r.metrics import POS_TOL, VEL_TOL, joint_errors
 from underactuated2r.model import (
     BLOCK_EVALUATION_NS,
@@ -177,7 +177,7 @@ __all__ = [
 FloatArray = NDArray[np.float64]
 
 #: Work (estimated ns, as ``PlanningWork`` counts it) of one step of the TVLQR Riccati recursion in Python
-#: (35 us of CPU per step measured on the project's 2-core Xeon, Jacobians included).
+#: (35 us of CPU per step measured on the project's 2-core Xeon).
 RICCATI_STEP_WORK = 35_000.0
 #: Work of one predicted control step of the held arm (a computed torque and one model step, in Python; 55 us measured).
 PREDICTION_STEP_WORK = 55_000.0
@@ -893,7 +893,7 @@ class SteeringExpert(Controller):
         minimax_iterations: int | None = None,
         retry: int = 0,
     ) -> Generator[None, None, tuple[CyclePlan, FloatArray, FloatArray]]:
-        """The start state, the plan, its TVLQR gains (in a call with room for them), its sensitivity."""
+        """The start state, the plan, its TVLQR gains (resumable too), its sensitivity."""
         if lead:
             state = yield from self._predict_hold(state, lead, model, work)
         plan = yield from self.planner.plan_steps(
@@ -901,11 +901,13 @@ class SteeringExpert(Controller):
         )
         if not plan.success:
             return plan, np.zeros((0, 4)), np.zeros((4, 0))
-        cost = plan.torques.size * (40.0 * self.planner.config.substeps * BLOCK_EVALUATION_NS + RICCATI_STEP_WORK)
-        if work.spent + cost > work.budget:
-            yield
-        gains = tvlqr_gains(model, plan.states, plan.torques, self.dt, self.planner.config.substeps, self.tracking)
-        work.charge(cost)
+        substeps = self.planner.config.substeps
+        if work.spent + plan.torques.size * 40.0 * substeps * BLOCK_EVALUATION_NS > work.budget:
+            yield  # the linearisation is one batch: it starts a call
+        gains = yield from tvlqr_gains_steps(
+            model, plan.states, plan.torques, self.dt, substeps, self.tracking,
+            work, 40.0 * substeps * BLOCK_EVALUATION_NS, RICCATI_STEP_WORK,
+        )  # fmt: skip
         jacobian = np.zeros((4, 0))
         if self.refine_iterations:
             jacobian = yield from self.planner.sensitivity_steps(plan, model, work)

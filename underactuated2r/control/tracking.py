@@ -10,7 +10,9 @@ steer the end state of the cycle rather than only the path.
 
 from __future__ import annotations
 
+from collections.abc import Generator
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -19,7 +21,7 @@ from underactuated2r._validate import positive
 from underactuated2r.metrics import wrap_angle
 from underactuated2r.model import ArmParameters, step_jacobians
 
-__all__ = ["TrackingWeights", "state_deviation", "tvlqr_gains"]
+__all__ = ["TrackingWeights", "WorkAccount", "state_deviation", "tvlqr_gains", "tvlqr_gains_steps"]
 
 FloatArray = NDArray[np.float64]
 
@@ -45,6 +47,15 @@ class TrackingWeights:
             positive(f"TrackingWeights.{name}", getattr(self, name))
 
 
+class WorkAccount(Protocol):
+    """What a resumable computation charges its work to (``underactuated2r.control.planner.PlanningWork``)."""
+
+    @property
+    def exhausted(self) -> bool: ...
+
+    def charge(self, cost: float) -> None: ...
+
+
 def tvlqr_gains(
     params: ArmParameters,
     states: FloatArray,
@@ -54,14 +65,44 @@ def tvlqr_gains(
     weights: TrackingWeights | None = None,
 ) -> FloatArray:
     """Gains ``K_k`` (n, 4) for ``tau_k = torques[k] - K_k (x_k - states[k])`` along a plan of n steps."""
+    steps = tvlqr_gains_steps(params, states, torques, dt, substeps, weights)
+    while True:
+        try:
+            next(steps)
+        except StopIteration as done:
+            return done.value
+
+
+def tvlqr_gains_steps(
+    params: ArmParameters,
+    states: FloatArray,
+    torques: FloatArray,
+    dt: float,
+    substeps: int,
+    weights: TrackingWeights | None = None,
+    work: WorkAccount | None = None,
+    jacobian_work: float = 0.0,
+    step_work: float = 0.0,
+) -> Generator[None, None, FloatArray]:
+    """``tvlqr_gains`` as a resumable computation: it pauses before a Riccati step whenever ``work`` is exhausted.
+
+    ``jacobian_work`` is charged per plan step for the linearisation (one batch),
+    ``step_work`` per step of the backward recursion. Without ``work`` it never pauses.
+    """
     w = weights or TrackingWeights()
+    n = torques.shape[0]
     A, B = step_jacobians(params, states[:-1], torques, dt, substeps)
+    if work is not None:
+        work.charge(n * jacobian_work)
     q = np.diag([w.position**-2, w.position**-2, w.speed**-2, w.speed**-2])
     r = w.torque**-2
     p = q * w.terminal_factor
-    n = torques.shape[0]
     gains = np.empty((n, 4))
     for k in range(n - 1, -1, -1):
+        if work is not None:
+            if work.exhausted:
+                yield
+            work.charge(step_work)
         a, b = A[k], B[k]
         pb = p @ b
         gain = (pb @ a) / (r + b @ pb)
