@@ -270,7 +270,7 @@ def recorded(members: list[dict[str, Any]], key: str) -> list[float]:
 
 
 def budget_text(members: list[dict[str, Any]]) -> str:
-    """Mean env steps, wall time and CPU time over the seeds; says which are not recorded."""
+    """Mean env steps, wall time and CPU time over the seeds; says which are not recorded, and each budget where they differ."""
     steps, walls, cpus = (recorded(members, k) for k in ("env_steps", "wall_time_s", "cpu_time_s"))
     if not (steps or walls or cpus):
         return "—"
@@ -278,7 +278,13 @@ def budget_text(members: list[dict[str, Any]]) -> str:
     def partial(values: list[float]) -> str:
         return "" if len(values) == len(members) else f" ({len(values)} of {len(members)} seeds)"
 
-    parts = [f"{int(np.mean(steps)):,} steps{partial(steps)}" if steps else "env steps not recorded"]
+    if len(set(steps)) > 1:
+        # Seeds trained at different budgets: say each, a mean would describe none of them.
+        counts = {value: steps.count(value) for value in sorted(set(steps), reverse=True)}
+        mixed = ", ".join(f"{int(value):,} ({n} seed{'s' if n > 1 else ''})" for value, n in counts.items())
+        parts = [f"mixed budgets: {mixed} steps{partial(steps)}"]
+    else:
+        parts = [f"{int(np.mean(steps)):,} steps{partial(steps)}" if steps else "env steps not recorded"]
     parts.append(f"{np.mean(walls) / 60:.1f} min wall{partial(walls)}" if walls else "wall time not recorded")
     parts.append(f"{np.mean(cpus) / 60:.1f} min CPU{partial(cpus)}" if cpus else "CPU time not recorded")
     return ", ".join(parts)

@@ -250,3 +250,14 @@ def test_the_recorded_command_names_the_script_relative_to_the_repository(monkey
     assert train.command_line() == "python baselines/train.py --algo ppo --seed 3"
     monkeypatch.setattr(sys, "argv", ["/elsewhere/train.py", "--seed", "1"])
     assert train.command_line() == "python /elsewhere/train.py --seed 1"
+
+
+def test_the_budget_column_names_each_budget_of_a_mixed_row() -> None:
+    import compare  # baselines/compare.py
+
+    same = [{"env_steps": 1_000_000, "wall_time_s": 600.0, "cpu_time_s": 300.0}] * 2
+    assert compare.budget_text(same) == "1,000,000 steps, 10.0 min wall, 5.0 min CPU"
+    mixed = [*same, {"env_steps": 100_000, "wall_time_s": 60.0, "cpu_time_s": 30.0}]
+    text = compare.budget_text(mixed)
+    assert text.startswith("mixed budgets: 1,000,000 (2 seeds), 100,000 (1 seed) steps")
+    assert "700,000" not in text  # no mean that describes no seed
