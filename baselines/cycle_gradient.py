@@ -45,7 +45,6 @@ import argparse
 import csv
 import math
 import resource
-import subprocess
 import sys
 import time
 from dataclasses import asdict, dataclass, replace
@@ -57,6 +56,7 @@ import torch
 import yaml
 from stable_baselines3 import PPO
 
+from underactuated2r._provenance import git_commit
 from underactuated2r.envs.cycle import Underactuated2RCycleEnv
 from underactuated2r.evaluation.features import LoopFeatures, SteeringFeatures
 from underactuated2r.model._kernels import _A, _B, _B1, _B2, _C2, _D, _VC
@@ -391,15 +391,6 @@ def dev_metrics(
     metrics["dev_success_rate"] = metrics["dev_success_0.01rad"]
     metrics["dev_final_error_median"] = float(wrap(target - final[:, :2]).norm(dim=1).median())
     return metrics
-
-
-def git_commit() -> str:
-    try:
-        return subprocess.run(
-            ["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True, check=True
-        ).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
 
 
 def _hyperparameter_record(hp: Hyperparameters) -> dict[str, Any]:

@@ -30,7 +30,6 @@ import csv
 import dataclasses
 import json
 import math
-import subprocess
 import sys
 import time
 from dataclasses import dataclass
@@ -44,6 +43,7 @@ import yaml
 from stable_baselines3 import SAC
 
 from underactuated2r import CYCLE_ENV_ID
+from underactuated2r._provenance import git_commit
 from underactuated2r.control.expert import SteeringExpert
 from underactuated2r.control.planner import CyclePlanner
 from underactuated2r.envs.underactuated2r import decode_observation
@@ -399,13 +399,6 @@ def held_out_evidence(model: SAC, teacher: Teacher, observations: list[np.ndarra
 
 
 # ----------------------------------------------------------------------------- folders
-
-
-def git_commit() -> str:
-    try:
-        return subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
-    except OSError:
-        return "unknown"
 
 
 def write_curve(path: Path, rows: list[dict[str, Any]]) -> None:

@@ -39,6 +39,7 @@ from stable_baselines3.common.utils import set_random_seed
 from stable_baselines3.common.vec_env import VecEnv, VecMonitor, VecNormalize
 
 import underactuated2r
+from underactuated2r._provenance import git_commit
 from underactuated2r.envs.sb3 import make_sb3_vec_env
 from underactuated2r.evaluation import evaluate_policy
 from underactuated2r.evaluation.agents import ALGORITHMS, ResidualAgent, SB3Agent, algorithm_class
@@ -376,6 +377,7 @@ def main(argv: list[str] | None = None) -> int:
         "final_dev_evaluation": {k: float(v) for k, v in final.items()},
         **curriculum_record(extra_callbacks),
         "command": command_line(),
+        "git_commit": git_commit(),
     }
     (output / "config.yml").write_text(yaml.safe_dump(config, sort_keys=False))
     print(f"saved {output}: {model.num_timesteps} steps, {wall:.0f} s, dev success {final['success_rate']:.2f}")

@@ -7,7 +7,6 @@ import json
 import os
 import platform
 import shlex
-import subprocess
 import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -17,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from underactuated2r import SteeringExpert, model
+from underactuated2r import SteeringExpert, _provenance, model
 
 RESULTS = Path(__file__).resolve().parent / "results"
 PACKAGES = ("underactuated2r", "numpy", "scipy", "numba", "gymnasium", "stable-baselines3", "torch", "sympy")
@@ -39,20 +38,7 @@ def git_revision() -> dict[str, Any]:
     Files under ``benchmarks/results/`` are left out of the dirty check: a benchmark that
     rewrites its own results file must not mark the next benchmark's run as dirty.
     """
-    root = Path(__file__).resolve().parents[1]
-
-    def git(*args: str) -> str | None:
-        try:
-            done = subprocess.run(["git", *args], cwd=root, capture_output=True, text=True, timeout=30, check=True)
-        except (OSError, subprocess.SubprocessError):
-            return None
-        return done.stdout.strip()
-
-    commit = git("rev-parse", "HEAD")
-    if commit is None:
-        return {"commit": "unknown", "dirty": None}
-    status = git("status", "--porcelain", "--untracked-files=no", "--", ".", ":(exclude)benchmarks/results")
-    return {"commit": commit, "dirty": bool(status)}
+    return _provenance.git_revision(Path(__file__).resolve().parents[1], exclude=("benchmarks/results",))
 
 
 def machine_record() -> dict[str, Any]:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import importlib.util
 import itertools
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -34,6 +35,7 @@ def test_each_algorithm_trains_saves_and_loads(algo: str, tmp_path: Path) -> Non
     assert train.main(argv) == 0
     config = yaml.safe_load((out / "config.yml").read_text())
     assert config["algo"] == algo and config["budget"]["env_steps"] >= 300
+    assert re.fullmatch(r"[0-9a-f]{40}", config["git_commit"])
     if algo == "her":  # sparse reward with a tolerance curriculum, which starts at 0.35 rad
         assert config["env_kwargs"] == {"reward_type": "sparse"}
         assert config["curriculum"]["final_pos_tol"] == pytest.approx(0.35)

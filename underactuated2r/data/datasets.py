@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import importlib.util
 import shutil
-import subprocess
 import warnings
 from pathlib import Path
 from typing import Any
@@ -42,6 +41,7 @@ import numpy as np
 import underactuated2r
 from underactuated2r import _progress
 from underactuated2r._deprecation import moved_names
+from underactuated2r._provenance import git_commit
 from underactuated2r._validate import integer, nonnegative
 from underactuated2r.control.base import Policy
 from underactuated2r.evaluation.policies import POLICIES
@@ -187,14 +187,8 @@ def default_dataset_id(policy: str | Path, observation_noise: float = 0.0) -> st
 
 def _code_permalink() -> str:
     """The commit this checkout is at, when it is a git checkout; the package version otherwise."""
-    root = Path(__file__).resolve().parents[2]
-    try:
-        commit = subprocess.run(
-            ["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5, check=True
-        ).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        commit = ""
-    where = f"git commit {commit}" if commit else f"version {underactuated2r.__version__}"
+    commit = git_commit()
+    where = f"git commit {commit}" if commit != "unknown" else f"version {underactuated2r.__version__}"
     return f"underactuated2r {where}: underactuated2r/data/datasets.py (create_dataset)"
 
 
