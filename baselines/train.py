@@ -4,8 +4,8 @@
     python baselines/train.py --algo ppo --seed 1 --timesteps 200000 --n-envs 8 --env-kwargs '{"torque_limit": 5.0}'
 
 Reads ``baselines/hyperparams/<algo>.yml`` (the zoo's format, keyed by env id), trains
-with periodic evaluation on a development suite through the shared harness (seeds below
-10 000, disjoint from the evaluation suites), checkpoints the model, replay buffer and
+with periodic evaluation on a development suite (seeds below 10 000, disjoint from the
+evaluation suites) scored with the shared metrics, checkpoints the model, replay buffer and
 ``VecNormalize`` statistics, and resumes from the latest checkpoint when run again with
 the same output folder. The final agent lands in ``baselines/models/<algo>/seed<k>/``:
 ``model.zip``, ``vecnormalize.pkl`` (if normalised), ``config.yml`` (hyperparameters,
@@ -26,9 +26,12 @@ import pickle
 import re
 import sys
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 import torch
 import yaml
@@ -43,7 +46,9 @@ from underactuated2r._provenance import git_commit
 from underactuated2r.envs.sb3 import make_sb3_vec_env
 from underactuated2r.evaluation import evaluate_policy
 from underactuated2r.evaluation.agents import ALGORITHMS, ResidualAgent, SB3Agent, algorithm_class
-from underactuated2r.tasks import random_suite
+from underactuated2r.evaluation.harness import summarize
+from underactuated2r.metrics import episode_metrics
+from underactuated2r.tasks import EVALUATION_SEED, Task, random_suite
 
 HERE = Path(__file__).resolve().parent
 
@@ -171,8 +176,82 @@ def make_env(algo: str, env_id: str, n_envs: int, seed: int, env_kwargs: dict[st
     return VecMonitor(venv)
 
 
+def lockstep_summary(
+    agent: SB3Agent, tasks: list[Task], env_id: str, env_kwargs: dict[str, Any], max_steps: int | None = None
+) -> dict[str, float]:
+    """``evaluate_policy(agent, tasks, ...).summary``, with the episodes run side by side.
+
+    One ``predict`` on the stacked observations of the running episodes per control step,
+    instead of one per episode and step: at batch size 1 SB3's ``predict`` is mostly
+    Python overhead, and the serial curve cost a fifth of a SAC run. Episode ``i`` is reset
+    with ``EVALUATION_SEED + i`` as in the harness. A batched matrix product sums in another
+    order than a single one, so an action can differ from the harness's in its last float32
+    bits; the learning curve uses this, the comparison tables the harness.
+    """
+    envs = [gym.make(env_id, **env_kwargs) for _ in tasks]
+    try:
+        observations, times, states, torques = [], [], [], []
+        for i, (env, task) in enumerate(zip(envs, tasks, strict=True)):
+            obs, info = env.reset(seed=EVALUATION_SEED + i, options=task.options())
+            observations.append(obs)
+            times.append([info["time"]])
+            states.append([info["state"]])
+            torques.append([])
+        running = list(range(len(tasks)))
+        steps = 0
+        with one_torch_thread():
+            while running:
+                batch = stack_observations([observations[i] for i in running])
+                actions, _ = agent.predict(batch, deterministic=True)
+                steps += 1
+                still = []
+                for action, i in zip(actions, running, strict=True):
+                    obs, _, terminated, truncated, info = envs[i].step(action)
+                    observations[i] = obs
+                    times[i].append(info["time"])
+                    states[i].append(info["state"])
+                    torques[i].append(info["torque"])
+                    if not (terminated or truncated or (max_steps is not None and steps >= max_steps)):
+                        still.append(i)
+                running = still
+        metrics = []
+        for env, task, t, x, u in zip(envs, tasks, times, states, torques, strict=True):
+            base = env.unwrapped
+            metrics.append(
+                episode_metrics(
+                    np.asarray(t), np.asarray(x), task.target, np.asarray(u), base.dt, base.pos_tol, base.vel_tol
+                )
+            )
+    finally:
+        for env in envs:
+            env.close()
+    return summarize(metrics)
+
+
+def stack_observations(observations: list[Any]) -> Any:
+    """A batch of observations: one array, or a dict of arrays for a goal-conditioned env."""
+    if isinstance(observations[0], dict):
+        return {key: np.stack([obs[key] for obs in observations]) for key in observations[0]}
+    return np.stack(observations)
+
+
+@contextmanager
+def one_torch_thread() -> Iterator[None]:
+    """torch on one thread inside the block (as the harness runs episodes), as before it afterwards."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
 class HarnessEvalCallback(BaseCallback):
-    """Every ``eval_freq`` env steps, score the agent on the development suite with the shared metrics."""
+    """Every ``eval_freq`` env steps, score the agent on the development suite with the shared metrics.
+
+    Torque-level agents run their episodes side by side (``lockstep_summary``); the residual
+    agent, which builds an expert per env, runs through the harness one episode at a time.
+    """
 
     def __init__(
         self,
@@ -201,8 +280,11 @@ class HarnessEvalCallback(BaseCallback):
 
     def evaluate(self) -> dict[str, float]:
         normalizer = self.model.get_vec_normalize_env()
-        agent = (ResidualAgent if self.algo == "residual" else SB3Agent)(self.model, normalizer)
-        summary = evaluate_policy(agent, self.tasks, env_kwargs=self.env_kwargs, env_id=self.env_id).summary
+        if self.algo == "residual":
+            residual = ResidualAgent(self.model, normalizer)
+            summary = evaluate_policy(residual, self.tasks, env_kwargs=self.env_kwargs, env_id=self.env_id).summary
+        else:
+            summary = lockstep_summary(SB3Agent(self.model, normalizer), self.tasks, self.env_id, self.env_kwargs)
         cpu = self.clock.cpu_time_s()
         row = {"timesteps": self.num_timesteps, "wall_time": time.time(), **summary}
         row["wall_time_s"] = round(self.clock.wall_time_s(), 3)

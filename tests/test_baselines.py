@@ -25,6 +25,7 @@ import train  # baselines/train.py, a script
 
 from underactuated2r.evaluation import evaluate_policy, paper_cases
 from underactuated2r.evaluation.agents import SB3Agent
+from underactuated2r.tasks import random_suite
 
 
 @pytest.mark.parametrize("algo", ["ppo", "sac", "td3", "tqc", "her", "residual"])
@@ -263,3 +264,15 @@ def test_the_budget_column_names_each_budget_of_a_mixed_row() -> None:
     text = compare.budget_text(mixed)
     assert text.startswith("mixed budgets: 1,000,000 (2 seeds), 100,000 (1 seed) steps")
     assert "700,000" not in text  # no mean that describes no seed
+
+
+def test_the_lockstep_learning_curve_scores_episodes_as_the_harness_does() -> None:
+    agent = SB3Agent.load(Path(__file__).resolve().parents[1] / "baselines" / "models" / "sac" / "seed0")
+    tasks = random_suite(3, seed=train.DEV_SUITE_SEED)
+    lockstep = train.lockstep_summary(agent, tasks, "Underactuated2R-v0", {}, max_steps=300)
+    serial = evaluate_policy(agent, tasks, max_steps=300).summary
+    assert lockstep["n"] == serial["n"] == 3
+    assert lockstep["success_rate"] == serial["success_rate"]
+    # The same episodes up to float32 rounding of the batched forward pass.
+    for key in ("final_error_median", "final_error_max", "peak_torque_median"):
+        assert lockstep[key] == pytest.approx(serial[key], rel=1e-4), key
