@@ -1,0 +1,35 @@
+algo: td3
+env_id: Underactuated2R-v0
+env_kwargs: {}
+seed: 4
+n_envs: 1
+hyperparams_file: baselines/hyperparams/td3.yml
+hyperparams:
+  n_timesteps: 100000.0
+  policy: MlpPolicy
+  learning_rate: 0.001
+  buffer_size: 300000
+  batch_size: 256
+  gamma: 0.995
+  train_freq: 8
+  gradient_steps: 8
+  learning_starts: 10000
+  noise_type: normal
+  noise_std: 0.1
+  policy_kwargs: dict(net_arch=[400, 300])
+budget:
+  env_steps: 100000
+  wall_time_s: 2111.3
+  cpu_time_s: 1754.9
+final_dev_evaluation:
+  n: 10.0
+  success_rate: 0.0
+  convergence_time_median: .nan
+  convergence_time_p90: .nan
+  final_error_median: 1.4603745941049384
+  final_error_max: 2.974769507016057
+  peak_torque_median: 4.412172585725784
+  effort_median: 16.41570997612315
+command: python baselines/train.py --algo td3 --seed 4 --output /work/scratch/s17/models/td3/seed4
+  --no-progress
+git_commit: 791c737a64d786e6c71edd3029757d7414ef2475
