@@ -30,6 +30,5 @@ final_dev_evaluation:
   final_error_max: 2.026618887784477
   peak_torque_median: 4.962895214557648
   effort_median: 5.006397131414331
-command: python baselines/train.py --algo td3 --seed 3 --output /work/scratch/s17/models/td3/seed3
-  --no-progress
+command: python baselines/train.py --algo td3 --seed 3 --no-progress
 git_commit: 791c737a64d786e6c71edd3029757d7414ef2475

@@ -30,6 +30,5 @@ final_dev_evaluation:
   final_error_max: 2.974769507016057
   peak_torque_median: 4.412172585725784
   effort_median: 16.41570997612315
-command: python baselines/train.py --algo td3 --seed 4 --output /work/scratch/s17/models/td3/seed4
-  --no-progress
+command: python baselines/train.py --algo td3 --seed 4 --no-progress
 git_commit: 791c737a64d786e6c71edd3029757d7414ef2475
