@@ -31,4 +31,4 @@ final_dev_evaluation:
   final_error_max: 0.7730993632948366
   peak_torque_median: 2.530507445335388
   effort_median: 0.10100577873174199
-command: python /work/main/baselines/train.py --algo her --seed 0 --no-progress
+command: python baselines/train.py --algo her --seed 0 --no-progress

@@ -31,4 +31,4 @@ final_dev_evaluation:
   final_error_max: 2.959178227527047
   peak_torque_median: 3.015345335006714
   effort_median: 0.1587003906072746
-command: python /work/main/baselines/train.py --algo her --seed 1 --no-progress
+command: python baselines/train.py --algo her --seed 1 --no-progress

@@ -31,4 +31,4 @@ final_dev_evaluation:
   final_error_max: 3.093926514392666
   peak_torque_median: 2.4392923712730408
   effort_median: 0.18833090211539671
-command: python /work/main/baselines/train.py --algo her --seed 2 --no-progress
+command: python baselines/train.py --algo her --seed 2 --no-progress

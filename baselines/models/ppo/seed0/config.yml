@@ -35,4 +35,4 @@ final_dev_evaluation:
   final_error_max: 1.000138209225267
   peak_torque_median: 5.0
   effort_median: 248.04889213273316
-command: python /work/main/baselines/train.py --algo ppo --seed 0 --no-progress
+command: python baselines/train.py --algo ppo --seed 0 --no-progress

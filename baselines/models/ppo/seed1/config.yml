@@ -35,4 +35,4 @@ final_dev_evaluation:
   final_error_max: 1.8625077072866962
   peak_torque_median: 5.0
   effort_median: 236.62098302788982
-command: python /work/main/baselines/train.py --algo ppo --seed 1 --no-progress
+command: python baselines/train.py --algo ppo --seed 1 --no-progress

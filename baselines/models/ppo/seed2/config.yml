@@ -35,4 +35,4 @@ final_dev_evaluation:
   final_error_max: 2.3520436251031427
   peak_torque_median: 5.0
   effort_median: 245.96522403541482
-command: python /work/main/baselines/train.py --algo ppo --seed 2 --no-progress
+command: python baselines/train.py --algo ppo --seed 2 --no-progress

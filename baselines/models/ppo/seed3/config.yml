@@ -35,4 +35,4 @@ final_dev_evaluation:
   final_error_max: 2.764927072336578
   peak_torque_median: 5.0
   effort_median: 218.50015836949012
-command: python /work/main/baselines/train.py --algo ppo --seed 3 --no-progress
+command: python baselines/train.py --algo ppo --seed 3 --no-progress

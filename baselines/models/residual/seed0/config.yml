@@ -29,4 +29,4 @@ final_dev_evaluation:
   final_error_max: 1.9005637332225467
   peak_torque_median: 2.453876808285713
   effort_median: 6.955609813983573
-command: python /work/main/baselines/train.py --algo residual --seed 0 --no-progress
+command: python baselines/train.py --algo residual --seed 0 --no-progress

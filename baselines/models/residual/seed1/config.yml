@@ -29,4 +29,4 @@ final_dev_evaluation:
   final_error_max: 0.5453649386735151
   peak_torque_median: 2.582022398710251
   effort_median: 6.413436892102972
-command: python /work/main/baselines/train.py --algo residual --seed 1 --no-progress
+command: python baselines/train.py --algo residual --seed 1 --no-progress

@@ -29,4 +29,4 @@ final_dev_evaluation:
   final_error_max: 0.5747405740384632
   peak_torque_median: 2.3685891181230545
   effort_median: 6.947947659088329
-command: python /work/main/baselines/train.py --algo residual --seed 2 --no-progress
+command: python baselines/train.py --algo residual --seed 2 --no-progress

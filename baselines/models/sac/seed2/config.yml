@@ -30,4 +30,4 @@ final_dev_evaluation:
   final_error_max: 3.1252560134363665
   peak_torque_median: 2.1024541556835175
   effort_median: 0.07668947342712373
-command: python /work/main/baselines/train.py --algo sac --seed 2 --no-progress
+command: python baselines/train.py --algo sac --seed 2 --no-progress

@@ -29,4 +29,4 @@ final_dev_evaluation:
   final_error_max: 1.5714151943964891
   peak_torque_median: 4.803804457187653
   effort_median: 1.512370235873217
-command: python /work/main/baselines/train.py --algo td3 --seed 0 --no-progress
+command: python baselines/train.py --algo td3 --seed 0 --no-progress

@@ -29,4 +29,4 @@ final_dev_evaluation:
   final_error_max: 2.26765245991354
   peak_torque_median: 4.413189738988876
   effort_median: 0.6004114619793746
-command: python /work/main/baselines/train.py --algo td3 --seed 1 --no-progress
+command: python baselines/train.py --algo td3 --seed 1 --no-progress

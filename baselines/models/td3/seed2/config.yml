@@ -29,4 +29,4 @@ final_dev_evaluation:
   final_error_max: 2.234840508690782
   peak_torque_median: 4.537626504898071
   effort_median: 7.91572477563494
-command: python /work/main/baselines/train.py --algo td3 --seed 2 --no-progress
+command: python baselines/train.py --algo td3 --seed 2 --no-progress

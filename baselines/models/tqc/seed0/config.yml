@@ -31,4 +31,4 @@ final_dev_evaluation:
   final_error_max: 2.934523495059878
   peak_torque_median: 2.562752068042755
   effort_median: 0.33404466387635035
-command: python /work/main/baselines/train.py --algo tqc --seed 0 --no-progress
+command: python baselines/train.py --algo tqc --seed 0 --no-progress

@@ -31,4 +31,4 @@ final_dev_evaluation:
   final_error_max: 2.8890603510546917
   peak_torque_median: 4.760383367538452
   effort_median: 8.856484998304008
-command: python /work/main/baselines/train.py --algo tqc --seed 1 --no-progress
+command: python baselines/train.py --algo tqc --seed 1 --no-progress

@@ -31,4 +31,4 @@ final_dev_evaluation:
   final_error_max: 1.7395384793107316
   peak_torque_median: 4.820138216018677
   effort_median: 4.912571074072288
-command: python /work/main/baselines/train.py --algo tqc --seed 2 --no-progress
+command: python baselines/train.py --algo tqc --seed 2 --no-progress
