@@ -26,8 +26,6 @@ import pickle
 import re
 import sys
 import time
-from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -46,7 +44,7 @@ from underactuated2r._provenance import git_commit
 from underactuated2r.envs.sb3 import make_sb3_vec_env
 from underactuated2r.evaluation import evaluate_policy
 from underactuated2r.evaluation.agents import ALGORITHMS, ResidualAgent, SB3Agent, algorithm_class
-from underactuated2r.evaluation.harness import summarize
+from underactuated2r.evaluation.harness import _one_torch_thread, summarize
 from underactuated2r.metrics import episode_metrics
 from underactuated2r.tasks import EVALUATION_SEED, Task, random_suite
 
@@ -199,7 +197,7 @@ def lockstep_summary(
             torques.append([])
         running = list(range(len(tasks)))
         steps = 0
-        with one_torch_thread():
+        with _one_torch_thread():  # as the harness runs its episodes
             while running:
                 batch = stack_observations([observations[i] for i in running])
                 actions, _ = agent.predict(batch, deterministic=True)
@@ -233,17 +231,6 @@ def stack_observations(observations: list[Any]) -> Any:
     if isinstance(observations[0], dict):
         return {key: np.stack([obs[key] for obs in observations]) for key in observations[0]}
     return np.stack(observations)
-
-
-@contextmanager
-def one_torch_thread() -> Iterator[None]:
-    """torch on one thread inside the block (as the harness runs episodes), as before it afterwards."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(before)
 
 
 class HarnessEvalCallback(BaseCallback):
