@@ -11,7 +11,7 @@ import pytest
 import underactuated2r  # noqa: F401  (registers the env)
 from underactuated2r import SteeringExpert
 from underactuated2r.control.identification import HEstimator
-from underactuated2r.control.planner import CyclePlan, with_H
+from underactuated2r.control.planner import MAX_RETRY_LEVEL, CyclePlan, with_H
 from underactuated2r.model import ArmParameters, simulate
 
 CASE1 = {"initial_state": [0.0, 1.1], "target": [0.5, 0.8]}
@@ -77,6 +77,32 @@ def test_each_retry_after_a_failed_plan_searches_longer_until_a_cycle_starts(mon
     assert retries[:3] == [0, 1, 2]
     assert expert.diagnostics["planner_failures"] == 2
     assert all(r == 0 for r in retries[3:])  # a cycle started: the next plan searches as usual
+
+
+def test_inside_the_tolerance_the_expert_stops_retrying_once_every_search_length_failed(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    env = gym.make("Underactuated2R-v0")
+    expert = SteeringExpert.from_env(env)
+    failed = CyclePlan(False, "no solution inside the torque limit", np.zeros(8), 1.0, np.zeros(4))
+    retries: list[int] = []
+
+    def always_fail(*args, retry: int = 0, **kwargs):
+        retries.append(retry)
+        return failed
+
+    monkeypatch.setattr(expert.planner, "plan", always_fail)
+    # 3 mrad off in both joints, at rest: inside the success tolerance, outside the hold tolerance.
+    inside = {"initial_state": [0.503, 0.797, 0.0, 0.0], "target": [0.5, 0.8]}
+    infos, _ = drive(expert, env, 400, inside)
+    assert retries == list(range(MAX_RETRY_LEVEL + 1))  # each search length once, then the hold
+    assert expert.diagnostics["mode"] == "hold"
+    assert np.allclose([i["state"][:2] for i in infos], [0.503, 0.797], atol=1e-9)
+
+    # Outside the tolerance the same planner is retried for as long as the episode lasts.
+    retries.clear()
+    drive(expert, env, 400, {"initial_state": [0.55, 0.75, 0.0, 0.0], "target": [0.5, 0.8]})
+    assert len(retries) > MAX_RETRY_LEVEL + 1
 
 
 def test_torque_saturation_is_respected_and_reported() -> None:

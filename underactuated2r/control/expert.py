@@ -15,7 +15,8 @@ Every cycle (iterative steering):
 
 Inside a tight tolerance and at rest the expert holds still. When no plan is found it
 brakes joint 1 to rest and tries again, each retry with a longer search (``retry`` of
-``CyclePlanner.plan_steps``); it never raises in the middle of an episode.
+``CyclePlanner.plan_steps``); it never raises in the middle of an episode. Inside the
+success tolerance it stops trying once every search length has failed (``_plan_failed``).
 
 **Sensors and delay.** Each measurement goes through
 ``underactuated2r.control.state_estimation.SensorFrontEnd`` first. Exact state passes
@@ -122,6 +123,7 @@ from underactuated2r.control.delay_identification import DEFAULT_MAX_DELAY_STEPS
 from underactuated2r.control.identification import HEstimator, InertiaEstimator
 from underactuated2r.control.planner import (
     ITERATION_OVERHEAD_WORK,
+    MAX_RETRY_LEVEL,
     OBJECTIVES,
     CyclePlan,
     CyclePlanner,
@@ -239,6 +241,12 @@ class _PlanJob:
         except StopIteration as stop:
             self.plan, self.gains, self.jacobian = stop.value
         self.wall += time.perf_counter() - started
+
+
+def _inside_tolerance(state: FloatArray, target: FloatArray) -> bool:
+    """Whether both joints are inside the success tolerance (``POS_TOL`` and ``VEL_TOL``)."""
+    e = np.abs(joint_errors(state, target))
+    return bool(np.all(e <= POS_TOL) and np.all(np.abs(state[2:]) <= VEL_TOL))
 
 
 def balanced_share(z_final: float, a: float) -> float:
@@ -777,7 +785,7 @@ class SteeringExpert(Controller):
             return True
         # Inside the success tolerance, a correction cycle that failed to improve is not repeated:
         # each cycle is a large maneuver, and a model error makes it land no closer.
-        if not (np.all(e <= POS_TOL) and np.all(speed <= VEL_TOL)):
+        if not _inside_tolerance(state, target):
             return False
         if self._stop_correcting and self.objective == "time" and self.horizon_steps is not None:
             # The hold damps joint 1 only, so the passive joint drifts at its speed: stop correcting only if
@@ -810,7 +818,7 @@ class SteeringExpert(Controller):
             return self._hold_late(state, target)
         record = self._cycle_record(state, target, plan, H)
         if not plan.success:
-            return self._plan_failed(state, plan)
+            return self._plan_failed(state, target, plan)
         self._begin_cycle(state, plan, model, record)
         return self._track(state)
 
@@ -833,9 +841,14 @@ class SteeringExpert(Controller):
         self.diagnostics["cycles"].append(record)
         return record
 
-    def _plan_failed(self, state: FloatArray, plan: CyclePlan) -> float:
+    def _plan_failed(self, state: FloatArray, target: FloatArray, plan: CyclePlan) -> float:
         self.diagnostics["planner_failures"] += 1
         self._failed_in_row += 1
+        if self._failed_in_row > MAX_RETRY_LEVEL and _inside_tolerance(state, target):
+            # Every search length has failed, and the arm is already inside the success tolerance: a
+            # finite maneuver for an error this small is not found here, and each further search costs
+            # seconds (on development tasks with bearing friction, two thirds of the expert's time).
+            self._stop_correcting = True
         self.diagnostics["last_fault"] = f"planner failed ({plan.reason}): braking, retry in {self.brake_steps} steps"
         self._brake_left = self.brake_steps - 1
         self.diagnostics["mode"] = "brake"
@@ -973,7 +986,7 @@ class SteeringExpert(Controller):
             return self._hold_torque(state)
         if not plan.success:
             self._cycle_record(state, target, plan, job.model.H).update(self._job_record(job, None))
-            return self._plan_failed(state, plan)
+            return self._plan_failed(state, target, plan)
         if not self._ends_in_time(plan):
             self._job = None
             return self._hold_late(state, target)
@@ -1025,7 +1038,7 @@ class SteeringExpert(Controller):
                     False, "plan out of reach of the measured state", last.coefficients, last.period, last.goal
                 )
                 self._cycle_record(state, target, failed, model.H).update(self._job_record(job, False))
-                return self._plan_failed(state, failed)
+                return self._plan_failed(state, target, failed)
         else:
             work = PlanningWork()
             job.jacobian = run_to_end(self.planner.sensitivity_steps(best, model, work))
