@@ -127,7 +127,10 @@ def test_the_gains_of_a_long_plan_are_spread_over_calls() -> None:
     steps = round(first["period"] / rt.dt)
     assert steps * expert_module.RICCATI_STEP_WORK > 2 * budget
     linearisation = steps * 40.0 * 4 * expert_module.BLOCK_EVALUATION_NS
-    assert run["work"].max() <= budget + max(OVERSHOOT, expert_module.RICCATI_STEP_WORK, linearisation)
+    # One kernel call of one row at the longest period solved (the plan's own: the re-solves run at or below it).
+    long_row = ShootingProblem(PARAMS, 0.01, 4, 8, first["period"])
+    overshoot = long_row.call_cost + long_row.row_cost + ITERATION_OVERHEAD_WORK
+    assert run["work"].max() <= budget + max(overshoot, expert_module.RICCATI_STEP_WORK, linearisation)
 
 
 def test_the_first_cycle_is_the_synchronous_cycle_delayed() -> None:

@@ -11,10 +11,12 @@ from underactuated2r import SteeringExpert
 from underactuated2r.control.planner import (
     CyclePlanner,
     PlannerConfig,
+    PlanningWork,
     basis_matrix,
     default_library,
     library_cache_key,
     normalised_peak,
+    run_to_end,
     select_plan,
 )
 from underactuated2r.evaluation import evaluate_policy
@@ -98,6 +100,28 @@ def test_the_time_plan_runs_at_the_shortest_period_that_fits(library) -> None:  
     coefficients = fast.coefficients @ basis_matrix(8) / fast.period**2
     states, torques = rollout_acceleration_polynomial_zoh(PARAMS, X0, coefficients, fast.period, 0.01, 8)
     assert np.max(np.abs(states[-1, :2] - TARGET)) < 1e-6 and np.max(np.abs(states[-1, 2:])) < 1e-5
+    assert np.max(np.abs(torques)) <= limit + 1e-3
+
+
+@pytest.mark.parametrize("index", [7, 10, 32])
+def test_a_period_rounded_up_is_tried_a_step_shorter(library, index: int) -> None:  # type: ignore[no-untyped-def]
+    # Development tasks on which the period from the scaled peak, rounded up to whole steps, was a step
+    # longer than needed: the plan solved again a step shorter still fits the margin.
+    task = random_suite(40, 2000)[index]
+    state, target = np.asarray(task.initial_state, dtype=float), np.asarray(task.target, dtype=float)
+    planner = CyclePlanner(PARAMS, 0.01, 5.0, library=library)
+    plan = planner.plan(state, target)
+    assert plan.success
+    limit = 0.95 * 5.0
+    # The plan solved again from its own coefficients a step shorter is over the margin.
+    shorter = run_to_end(
+        planner._converge(PARAMS, state, plan.goal, plan.coefficients[None], plan.period - 0.01, PlanningWork())
+    )
+    assert shorter[0].shape[0] == 1 and np.max(np.abs(shorter[3][0])) > limit
+    # Independently re-executed at the env's integration: it lands at the target inside the limit.
+    coefficients = plan.coefficients @ basis_matrix(8) / plan.period**2
+    states, torques = rollout_acceleration_polynomial_zoh(PARAMS, state, coefficients, plan.period, 0.01, 8)
+    assert np.max(np.abs(states[-1, :2] - target)) < 1e-6 and np.max(np.abs(states[-1, 2:])) < 1e-5
     assert np.max(np.abs(torques)) <= limit + 1e-3
 
 

@@ -32,7 +32,7 @@ planner solves in normalised time and then picks ``T``. With ``PlannerConfig.obj
 the shortest whole number of control steps whose peak fits ``time_torque_margin`` times the
 limit, between a floor (``min_period``) and a ceiling (``max_period_factor`` times the
 default period), re-solved and re-checked at that period (the control-step discretisation
-and friction make the scaling inexact). With ``"effort"`` it keeps the default period,
+and friction make the scaling inexact), and shorter while its re-solved peak allows. With ``"effort"`` it keeps the default period,
 stretched only when the torque needs it, and the least-effort solution.
 Warm starts come from the previous plan and from a library of rest-to-rest solutions over
 ``(theta2(0), e1, e2)`` (the problem is invariant under a shift of theta1 and under the
@@ -961,20 +961,36 @@ class CyclePlanner:
         limit: float,
         work: PlanningWork,
     ) -> Generator[None, None, CyclePlan]:
-        """Solve again at ``period_for(peak)`` and check the peak; a step longer (or as the peak says) while over."""
+        """Solve again at ``period_for(peak)`` and check the peak; a step longer (or as the peak says) while over.
+
+        A plan that fits at the first period it is solved at is tried at the period its own
+        re-solved peak gives, while that is shorter and fits: the normalised peak of the search
+        (at the default period) is not exactly that of the plan re-solved at its period, and
+        rounded up to whole steps, the difference can be a step.
+        """
         cfg = self.config
         period = self.period_for(peak, limit)
         iterations = 0
-        for _ in range(4):
+        for attempt in range(4):
             a2, n2, st, tq, its = yield from self._converge(model, x0, goal, a[None], period, work)
             iterations += its
             if a2.shape[0] == 0:
                 break
             pk = float(np.max(np.abs(tq[0])))
             if pk <= limit:
+                fits = (a2[0], st[0], tq[0], float(n2[0]))
+                # Only after a fit at the first period tried: after one over the margin, shorter ones are over too.
+                shorter = self.period_for(pk * period**2, limit) if attempt == 0 else period
+                while shorter < period - 1e-9:
+                    a3, n3, st3, tq3, its = yield from self._converge(model, x0, goal, fits[0][None], shorter, work)
+                    iterations += its
+                    if a3.shape[0] == 0 or float(np.max(np.abs(tq3[0]))) > limit:
+                        break
+                    period, fits = shorter, (a3[0], st3[0], tq3[0], float(n3[0]))
+                    shorter = self.period_for(float(np.max(np.abs(tq3[0]))) * period**2, limit)
                 return CyclePlan(
-                    True, f"solved at the shortest period, {period:.2f} s", a2[0], period, goal, st[0], tq[0],
-                    float(n2[0]), iterations,
+                    True, f"solved at the shortest period, {period:.2f} s", fits[0], period, goal, fits[1], fits[2],
+                    fits[3], iterations,
                 )  # fmt: skip
             a = a2[0]
             longer = max(period + self.dt, self._round_period(period * math.sqrt(pk / limit)))
