@@ -32,8 +32,9 @@ planner solves in normalised time and then picks ``T``. With ``PlannerConfig.obj
 the shortest whole number of control steps whose peak fits ``time_torque_margin`` times the
 limit, between a floor (``min_period``) and a ceiling (``max_period_factor`` times the
 default period), re-solved and re-checked at that period (the control-step discretisation
-and friction make the scaling inexact), and shorter while its re-solved peak allows. With ``"effort"`` it keeps the default period,
-stretched only when the torque needs it, and the least-effort solution.
+and friction make the scaling inexact), and shorter while its re-solved peak allows. With
+``"effort"`` it keeps the default period, stretched only when the torque needs it, and the
+least-effort solution.
 Warm starts come from the previous plan and from a library of rest-to-rest solutions over
 ``(theta2(0), e1, e2)`` (the problem is invariant under a shift of theta1 and under the
 mirror ``theta -> -theta``), then from random multi-starts, then from intermediate
