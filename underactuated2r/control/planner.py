@@ -985,10 +985,10 @@ class CyclePlanner:
                 while shorter < period - 1e-9:
                     a3, n3, st3, tq3, its = yield from self._converge(model, x0, goal, fits[0][None], shorter, work)
                     iterations += its
-                    if a3.shape[0] == 0 or float(np.max(np.abs(tq3[0]))) > limit:
+                    if a3.shape[0] == 0 or (pk := float(np.max(np.abs(tq3[0])))) > limit:
                         break
                     period, fits = shorter, (a3[0], st3[0], tq3[0], float(n3[0]))
-                    shorter = self.period_for(float(np.max(np.abs(tq3[0]))) * period**2, limit)
+                    shorter = self.period_for(pk * period**2, limit)
                 return CyclePlan(
                     True, f"solved at the shortest period, {period:.2f} s", fits[0], period, goal, fits[1], fits[2],
                     fits[3], iterations,
