@@ -5,6 +5,7 @@ Usage::
     .venv/bin/python benchmarks/robustness.py            # full grids, 3 paper cases + 7 random tasks
     .venv/bin/python benchmarks/robustness.py --quick    # grid end points only, 3 paper cases + 2 random tasks
     .venv/bin/python benchmarks/robustness.py --executor ray   # each grid point's episodes on a Ray cluster
+    .venv/bin/python benchmarks/robustness.py --resume         # go on from a stopped run's partial file
 
 For every category (model mismatch in m2, l1, lc2 and I2; measurement noise; torque
 noise; actuator lag; action and observation delay; an impulse on the passive joint after
@@ -317,6 +318,68 @@ def run(
     return rows
 
 
+def _grids(cats: Sequence[Category]) -> dict[str, list[float]]:
+    return {cat.name: [float(v) for v in cat.values] for cat in cats}
+
+
+def load_partial(path: Path, cats: Sequence[Category], tasks: Sequence[Task]) -> dict[str, Any] | None:
+    """The stopped run saved at ``path``, or None if there is none; a ``SystemExit`` if it cannot be resumed here.
+
+    Its rows are only valid for the code, grids and suite that measured them, so any of the
+    three differing is refused rather than mixed into one table.
+    """
+    if not path.is_file():
+        return None
+    saved = json.loads(path.read_text())
+    here = git_revision()
+    problems = []
+    if not isinstance(saved, dict) or "done" not in saved:
+        raise SystemExit(f"--resume: {path} is from an older robustness.py; run again without --resume")
+    if saved["commit"] != here or here["dirty"] is not False:
+        problems.append(f"commit {saved['commit']} (this checkout: {here})")
+    if saved["tasks"] != [t.name for t in tasks]:
+        problems.append("task suite")
+    if saved["grids"] != _grids(cats):
+        problems.append("grids")
+    if problems:
+        raise SystemExit(f"--resume: {path} differs in " + ", ".join(problems) + "; run again without --resume")
+    return saved
+
+
+def measure(
+    cats: Sequence[Category],
+    tasks: Sequence[Task],
+    policies: dict[str, Any],
+    partial: Path,
+    resume: bool = False,
+    executor: Executor = None,
+) -> tuple[list[dict[str, Any]], float, float]:
+    """Rows, wall and CPU seconds of ``policies``, saving ``partial`` after every controller.
+
+    With ``resume``, the controllers already in ``partial`` keep their rows and time and are
+    not run again, so a run stopped after hours loses at most the controller it was on.
+    """
+    saved = load_partial(partial, cats, tasks) if resume else None
+    if resume and saved is None:
+        print(f"--resume: no {partial.name}; starting from the first controller", flush=True)
+    done: list[str] = [] if saved is None else [name for name in saved["done"] if name in policies]
+    rows: list[dict[str, Any]] = [] if saved is None else [r for r in saved["rows"] if r["controller"] in done]
+    wall, cpu = (0.0, 0.0) if saved is None else (saved["wall_s"], saved["cpu_s"])
+    if done:
+        print(f"--resume: {len(done)} controllers kept from {partial.name}: {', '.join(done)}", flush=True)
+    for name, policy in policies.items():
+        if name in done:
+            continue
+        started, cpu_started = time.perf_counter(), time.process_time()
+        rows += run(cats, tasks, {name: policy}, executor=executor)
+        wall += time.perf_counter() - started
+        cpu += time.process_time() - cpu_started
+        done.append(name)
+        record = {"commit": git_revision(), "tasks": [t.name for t in tasks], "grids": _grids(cats), "done": done}
+        partial.write_text(json.dumps({**record, "rows": rows, "wall_s": wall, "cpu_s": cpu}, indent=1, default=float))
+    return rows, wall, cpu
+
+
 def scores(rows: Sequence[dict[str, Any]]) -> dict[str, dict[str, float]]:
     """Per controller: the mean success over each category's grid, and their mean (the robustness score)."""
     out: dict[str, dict[str, float]] = {}
@@ -505,6 +568,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         action="store_true",
         help="keep the other controllers' rows of results/robustness.json (same grids and suite) and replace these",
     )
+    parser.add_argument(
+        "--resume",
+        action="store_true",
+        help="go on from results/robustness_partial.json, written after each controller of a stopped run"
+        " (same commit, grids and suite); its controllers are not run again",
+    )
     add_executor_arguments(parser)
     args = parser.parse_args(argv)
     executor = executor_from_options(args.executor, args.workers)
@@ -514,14 +583,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     policies = controllers(include_agents=not args.no_agents)
     if args.only:
         policies = {k: v for k, v in policies.items() if args.only in k}
-    started, cpu_started = time.perf_counter(), time.process_time()
-    rows: list[dict[str, Any]] = []
-    for name, policy in policies.items():
-        rows += run(cats, tasks, {name: policy}, executor=executor)
-        # Saved after every controller, so an interrupted run keeps what it has measured.
-        (RESULTS / "robustness_partial.json").write_text(json.dumps(rows, indent=1, default=float))
-    wall, cpu = time.perf_counter() - started, time.process_time() - cpu_started
-    (RESULTS / "robustness_partial.json").unlink(missing_ok=True)
+    partial = RESULTS / "robustness_partial.json"
+    rows, wall, cpu = measure(cats, tasks, policies, partial, resume=args.resume, executor=executor)
+    partial.unlink(missing_ok=True)
     ran_on = describe_executor(executor)
     record = {
         "controllers": list(policies),

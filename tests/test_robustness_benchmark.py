@@ -91,3 +91,47 @@ def test_a_parallel_run_is_compared_with_the_serial_run_row_for_row(robustness, 
     serial["runs"][0]["executor"] = {"executor": "ray", "workers": 2}
     path.write_text(json.dumps(serial))
     assert robustness.serial_reference(path, tasks, rows) is None  # only a serial run is the reference
+
+
+def test_a_stopped_run_resumes_without_running_its_finished_controllers_again(
+    robustness, tmp_path, monkeypatch
+) -> None:
+    cats = [c for c in robustness.categories(quick=True) if c.name == "mismatch m2"]
+    tasks = robustness.suite(0)
+    calls: list[str] = []
+
+    def fake_run(cats, tasks, policies, executor=None):
+        (name,) = policies
+        if name == "stops here" and len(calls) < 2:
+            calls.append(name)
+            raise KeyboardInterrupt
+        calls.append(name)
+        return [{"controller": name, "category": c.name, "value": v, "success": 1.0} for c in cats for v in c.values]
+
+    commit = {"commit": "abc", "dirty": False}
+    monkeypatch.setattr(robustness, "run", fake_run)
+    monkeypatch.setattr(robustness, "git_revision", lambda: commit)
+    partial = tmp_path / "robustness_partial.json"
+    policies = {"first": None, "stops here": None, "last": None}
+    with pytest.raises(KeyboardInterrupt):
+        robustness.measure(cats, tasks, policies, partial)
+    assert calls == ["first", "stops here"]
+    rows, wall, _ = robustness.measure(cats, tasks, policies, partial, resume=True)
+    assert calls == ["first", "stops here", "stops here", "last"]  # "first" is not run again
+    per_controller = len(cats[0].values)
+    assert [r["controller"] for r in rows] == [n for n in policies for _ in range(per_controller)]
+    assert wall >= 0.0
+
+    # Rows measured by other code, on another suite or on other grids are refused, not mixed in.
+    monkeypatch.setattr(robustness, "git_revision", lambda: {"commit": "def", "dirty": False})
+    with pytest.raises(SystemExit, match="commit"):
+        robustness.measure(cats, tasks, policies, partial, resume=True)
+    monkeypatch.setattr(robustness, "git_revision", lambda: {"commit": "abc", "dirty": True})
+    with pytest.raises(SystemExit, match="commit"):
+        robustness.measure(cats, tasks, policies, partial, resume=True)
+    monkeypatch.setattr(robustness, "git_revision", lambda: commit)
+    with pytest.raises(SystemExit, match="task suite"):
+        robustness.measure(cats, robustness.suite(1), policies, partial, resume=True)
+    other_grid = [c for c in robustness.categories(quick=True) if c.name == "mismatch l1"]
+    with pytest.raises(SystemExit, match="grids"):
+        robustness.measure(other_grid, tasks, policies, partial, resume=True)
