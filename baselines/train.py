@@ -12,7 +12,9 @@ the same output folder. The final agent lands in ``baselines/models/<algo>/seed<
 env, budget: steps, wall time and CPU time) and ``evaluations.csv`` (the learning curve,
 with the training's elapsed wall and CPU time at each evaluation). Wall and CPU time
 add up over resumed runs; CPU time is the training process's user plus system time
-and its finished children's, so subprocess envs count too.
+and its finished children's, so subprocess envs count too. ``--max-wall-time S`` checkpoints
+and stops a run after S seconds of training, so a budget longer than one sitting is trained
+by running the same command again.
 """
 
 from __future__ import annotations
@@ -81,11 +83,19 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--tensorboard", type=Path, default=None, help="TensorBoard log folder")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--fresh", action="store_true", help="ignore existing checkpoints")
+    parser.add_argument(
+        "--max-wall-time",
+        type=float,
+        default=None,
+        help="seconds of training in this invocation after which the run checkpoints and stops (run again to resume)",
+    )
     args = parser.parse_args(argv)
     if args.timesteps is not None and args.timesteps < 1:
         parser.error("--timesteps must be >= 1")
     if args.eval_freq is not None and args.eval_freq < 1:
         parser.error("--eval-freq must be >= 1")
+    if args.max_wall_time is not None and not args.max_wall_time > 0:
+        parser.error(f"--max-wall-time must be > 0 seconds, got {args.max_wall_time}")
     if args.n_envs is not None and args.n_envs < 1:
         parser.error("--n-envs must be >= 1")
     if not isinstance(args.env_kwargs, dict):
@@ -283,17 +293,55 @@ class HarnessEvalCallback(BaseCallback):
 
 
 class LatestCheckpointCallback(CheckpointCallback):
-    """``CheckpointCallback`` that keeps only the newest checkpoint (model, buffer, statistics)."""
+    """``CheckpointCallback`` that keeps only the newest checkpoint (model, buffer, statistics, clock).
+
+    Each checkpoint also records the training's elapsed wall and CPU time
+    (``rl_model_clock_<steps>_steps.yml``), so a run resumed from it continues the budget from
+    there. With ``stop_after_s``, the run saves a checkpoint and stops once this invocation has
+    trained that long (``stopped`` is then True): the same command run again resumes.
+    """
+
+    def __init__(self, *args: Any, clock: TrainingClock, stop_after_s: float | None = None, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.clock, self.stop_after_s, self.stopped = clock, stop_after_s, False
 
     def _on_step(self) -> bool:
+        if self.stop_after_s is not None and time.time() - self.clock.wall_start >= self.stop_after_s:
+            self.save_now()
+            self.stopped = True
+            return False
         result = super()._on_step()
         if self.n_calls % self.save_freq == 0:
-            newest = latest_checkpoint(Path(self.save_path))
-            if newest is not None:
-                for path in Path(self.save_path).glob("rl_model_*_steps.*"):
-                    if not path.name.endswith(f"_{newest[1]}_steps{path.suffix}"):
-                        path.unlink(missing_ok=True)
+            self._write_clock()
+            self._keep_newest()
         return result
+
+    def save_now(self) -> None:
+        """A checkpoint at the current step, as the periodic ones are written."""
+        self.model.save(self._checkpoint_path(extension="zip"))
+        if self.save_replay_buffer and getattr(self.model, "replay_buffer", None) is not None:
+            self.model.save_replay_buffer(self._checkpoint_path("replay_buffer_", extension="pkl"))
+        normalizer = self.model.get_vec_normalize_env()
+        if self.save_vecnormalize and normalizer is not None:
+            normalizer.save(self._checkpoint_path("vecnormalize_", extension="pkl"))
+        self._write_clock()
+        self._keep_newest()
+
+    def _write_clock(self) -> None:
+        cpu = self.clock.cpu_time_s()
+        elapsed = {
+            "env_steps": int(self.num_timesteps),
+            "wall_time_s": round(self.clock.wall_time_s(), 3),
+            "cpu_time_s": None if cpu is None else round(cpu, 3),
+        }
+        Path(self._checkpoint_path("clock_", extension="yml")).write_text(yaml.safe_dump(elapsed, sort_keys=False))
+
+    def _keep_newest(self) -> None:
+        newest = latest_checkpoint(Path(self.save_path))
+        if newest is not None:
+            for path in Path(self.save_path).glob("rl_model_*_steps.*"):
+                if not path.name.endswith(f"_{newest[1]}_steps{path.suffix}"):
+                    path.unlink(missing_ok=True)
 
 
 def zoo_callbacks(spec: Any) -> list[BaseCallback]:
@@ -393,18 +441,26 @@ def main(argv: list[str] | None = None) -> int:
         yaml.safe_load((output / "config.yml").read_text()) if (output / "config.yml").is_file() and resume else {}
     )
     previous_budget = previous.get("budget", {})
+    if resume is not None:
+        # A run stopped or lost after its last config.yml: its checkpoint's clock has the later total.
+        clock_file = resume[0].with_name(f"rl_model_clock_{resume[1]}_steps.yml")
+        if clock_file.is_file() and int(previous_budget.get("env_steps", -1)) < resume[1]:
+            previous_budget = yaml.safe_load(clock_file.read_text())
     clock = TrainingClock(
         float(previous_budget.get("wall_time_s", 0.0)),
         previous_budget.get("cpu_time_s", None if previous_budget else 0.0),
     )
+    checkpointing = LatestCheckpointCallback(
+        save_freq=max(args.checkpoint_freq // n_envs, 1),
+        save_path=str(checkpoints),
+        save_replay_buffer=hasattr(model, "replay_buffer"),
+        save_vecnormalize=bool(normalize),
+        clock=clock,
+        stop_after_s=args.max_wall_time,
+    )
     callbacks = CallbackList(
         [
-            LatestCheckpointCallback(
-                save_freq=max(args.checkpoint_freq // n_envs, 1),
-                save_path=str(checkpoints),
-                save_replay_buffer=hasattr(model, "replay_buffer"),
-                save_vecnormalize=bool(normalize),
-            ),
+            checkpointing,
             HarnessEvalCallback(
                 args.algo, env_id, env_kwargs, eval_freq, args.eval_tasks, output / "evaluations.csv", clock
             ),
@@ -419,6 +475,13 @@ def main(argv: list[str] | None = None) -> int:
         progress_bar=not args.no_progress,
         tb_log_name=f"{args.algo}_seed{args.seed}",
     )
+    if checkpointing.stopped:
+        print(
+            f"stopped by --max-wall-time {args.max_wall_time:g} s at {model.num_timesteps} of {total} env steps;"
+            f" run the same command again to resume from {checkpoints}"
+        )
+        venv.close()
+        return 0
     final = callbacks.callbacks[1].evaluate()
     # After the final evaluation, like the periodic ones: a resumed run's curve continues from this total.
     wall_total, cpu_total = clock.wall_time_s(), clock.cpu_time_s()

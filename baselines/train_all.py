@@ -15,7 +15,9 @@ line is printed as each task completes. Each run has its own output folder and
 checkpoints, so a task lost with its worker (Ray retries it) or with the whole matrix
 resumes from its newest checkpoint; on a cluster the output folder must be one that every
 node sees. Options that this script does not know (``--eval-freq``, ``--n-envs``,
-``--conf-file``, ...) are passed on to every ``train.py``.
+``--conf-file``, ...) are passed on to every ``train.py``. With ``--max-wall-time S`` each
+run checkpoints and stops after S seconds of training, so that no sitting exceeds a wall-time
+limit; running the same command again continues every unfinished run.
 """
 
 from __future__ import annotations
@@ -130,7 +132,12 @@ def main(argv: list[str] | None = None) -> int:
         return 0
 
     def report(index: int, result: dict[str, Any]) -> None:
-        status = "finished" if result["returncode"] == 0 else f"FAILED (exit {result['returncode']})"
+        if result["returncode"] != 0:
+            status = f"FAILED (exit {result['returncode']})"
+        elif done(result["algo"], result["seed"], root, args.timesteps):
+            status = "finished"
+        else:
+            status = "stopped before its budget, resumable"
         log = output_folder(result["algo"], result["seed"], root) / "train.log"
         _progress.notice(
             f"{result['algo']} seed {result['seed']}: {status} in {result['wall_s']:.0f} s on {result['host']}"

@@ -58,6 +58,31 @@ def test_training_resumes_from_the_latest_checkpoint(tmp_path: Path) -> None:
     assert (tmp_path / "checkpoints" / "rl_model_replay_buffer_400_steps.pkl").is_file()
 
 
+def test_a_run_stopped_by_its_wall_time_limit_resumes_with_its_budget_continued(tmp_path: Path) -> None:
+    argv = ["--algo", "sac", "--timesteps", "200", "--n-envs", "1", "--eval-freq", "100", "--eval-tasks", "1"]
+    argv += ["--checkpoint-freq", "100", "--output", str(tmp_path), "--no-progress"]
+    assert train.main([*argv, "--max-wall-time", "1e-9"]) == 0
+    assert not (tmp_path / "model.zip").exists() and not (tmp_path / "config.yml").exists()
+    steps, path = train.latest_checkpoint(tmp_path / "checkpoints")[::-1]
+    assert 1 <= steps < 200
+    assert path.with_name(f"rl_model_replay_buffer_{steps}_steps.pkl").is_file()
+    stopped = yaml.safe_load(path.with_name(f"rl_model_clock_{steps}_steps.yml").read_text())
+    assert stopped["env_steps"] == steps and stopped["wall_time_s"] > 0 and stopped["cpu_time_s"] > 0
+
+    assert train.main(argv) == 0  # the same command, without the limit, resumes and finishes
+    config = yaml.safe_load((tmp_path / "config.yml").read_text())
+    assert config["budget"]["env_steps"] == 200
+    assert config["budget"]["wall_time_s"] > stopped["wall_time_s"]
+    assert config["budget"]["cpu_time_s"] > stopped["cpu_time_s"]
+    newest = train.latest_checkpoint(tmp_path / "checkpoints")[1]
+    assert newest > steps
+    assert sorted(p.name for p in (tmp_path / "checkpoints").iterdir()) == [
+        f"rl_model_{newest}_steps.zip", f"rl_model_clock_{newest}_steps.yml", f"rl_model_replay_buffer_{newest}_steps.pkl"
+    ]  # the stopped checkpoint was replaced by the newest  # fmt: skip
+    with pytest.raises(SystemExit):
+        train.parse_args(["--algo", "sac", "--max-wall-time", "0"])
+
+
 def test_rl_zoo3_entry_point_trains(tmp_path: Path) -> None:
     # Only look rl_zoo3 up: importing it would patch gymnasium's TimeLimit for the rest of the session.
     if importlib.util.find_spec("rl_zoo3") is None:
