@@ -306,18 +306,13 @@ class LatestCheckpointCallback(CheckpointCallback):
         self.clock, self.stop_after_s, self.stopped = clock, stop_after_s, False
 
     def _on_step(self) -> bool:
-        if self.stop_after_s is not None and time.time() - self.clock.wall_start >= self.stop_after_s:
+        self.stopped = self.stop_after_s is not None and time.time() - self.clock.wall_start >= self.stop_after_s
+        if self.stopped or self.n_calls % self.save_freq == 0:
             self.save_now()
-            self.stopped = True
-            return False
-        result = super()._on_step()
-        if self.n_calls % self.save_freq == 0:
-            self._write_clock()
-            self._keep_newest()
-        return result
+        return not self.stopped
 
     def save_now(self) -> None:
-        """A checkpoint at the current step, as the periodic ones are written."""
+        """A checkpoint at the current step: the periodic ones and the one a stop writes."""
         self.model.save(self._checkpoint_path(extension="zip"))
         if self.save_replay_buffer and getattr(self.model, "replay_buffer", None) is not None:
             self.model.save_replay_buffer(self._checkpoint_path("replay_buffer_", extension="pkl"))
