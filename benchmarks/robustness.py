@@ -331,10 +331,10 @@ def load_partial(path: Path, cats: Sequence[Category], tasks: Sequence[Task]) ->
     if not path.is_file():
         return None
     saved = json.loads(path.read_text())
-    here = git_revision()
-    problems = []
     if not isinstance(saved, dict) or "done" not in saved:
         raise SystemExit(f"--resume: {path} is from an older robustness.py; run again without --resume")
+    here = git_revision()
+    problems = []
     if saved["commit"] != here or here["dirty"] is not False:
         problems.append(f"commit {saved['commit']} (this checkout: {here})")
     if saved["tasks"] != [t.name for t in tasks]:
@@ -367,6 +367,7 @@ def measure(
     wall, cpu = (0.0, 0.0) if saved is None else (saved["wall_s"], saved["cpu_s"])
     if done:
         print(f"--resume: {len(done)} controllers kept from {partial.name}: {', '.join(done)}", flush=True)
+    measured_by = {"commit": git_revision(), "tasks": [t.name for t in tasks], "grids": _grids(cats)}
     for name, policy in policies.items():
         if name in done:
             continue
@@ -375,8 +376,8 @@ def measure(
         wall += time.perf_counter() - started
         cpu += time.process_time() - cpu_started
         done.append(name)
-        record = {"commit": git_revision(), "tasks": [t.name for t in tasks], "grids": _grids(cats), "done": done}
-        partial.write_text(json.dumps({**record, "rows": rows, "wall_s": wall, "cpu_s": cpu}, indent=1, default=float))
+        record = {**measured_by, "done": done, "rows": rows, "wall_s": wall, "cpu_s": cpu}
+        partial.write_text(json.dumps(record, indent=1, default=float))
     return rows, wall, cpu
 
 
