@@ -285,6 +285,7 @@ def evaluate_point(
         "final_error_median": summary["final_error_median"],
         "convergence_time_median": summary["convergence_time_median"],
         "wall_s": time.perf_counter() - started,
+        "cpu_s": result.cpu_s,
     }
 
 
@@ -303,7 +304,7 @@ def run(
             for value in cat.values:
                 point = cat.point(value)
                 if point.nominal and nominal is not None:
-                    metrics = dict(nominal, wall_s=0.0)
+                    metrics = dict(nominal, wall_s=0.0, cpu_s=0.0)
                 else:
                     metrics = evaluate_point(policy, point, tasks, executor=executor)
                     if point.nominal:
@@ -372,9 +373,12 @@ def measure(
         if name in done:
             continue
         started, cpu_started = time.perf_counter(), time.process_time()
-        rows += run(cats, tasks, {name: policy}, executor=executor)
+        measured = run(cats, tasks, {name: policy}, executor=executor)
+        rows += measured
         wall += time.perf_counter() - started
         cpu += time.process_time() - cpu_started
+        if executor is not None:  # the episodes ran in workers, whose CPU time this process does not see
+            cpu += sum(r["cpu_s"] for r in measured)
         done.append(name)
         record = {**measured_by, "done": done, "rows": rows, "wall_s": wall, "cpu_s": cpu}
         partial.write_text(json.dumps(record, indent=1, default=float))
@@ -468,22 +472,22 @@ def markdown(
                 f" {reference['wall_s'] / record['wall_s']:.2f}x"
             )
             lines.append(
-                f"| {', '.join(record['controllers'])} | `{commit}` | {executor_text(record['executor'])} |"
+                f"| {', '.join(record['controllers'])} | `{commit}` | {executor_text(record['executor'], record.get('cpu_counts_workers', False))} |"
                 f" {record['wall_s'] / 60:.1f} | {record['cpu_s'] / 60:.1f} | {against} |"
             )
     return "\n".join(lines)
 
 
-def executor_text(executor: dict[str, Any] | None) -> str:
-    """Where the episodes ran."""
+def executor_text(executor: dict[str, Any] | None, workers_counted: bool = True) -> str:
+    """Where the episodes ran; ``workers_counted`` False for a run whose CPU time left out its workers'."""
     if executor is None or executor["executor"] == "serial":
         return "one process"
     where = (
         f"{executor['workers']} local processes"
         if executor["executor"] == "processes"
-        else f"Ray, {executor['workers']} CPUs on {executor['nodes']} node(s); CPU time is the driver's only"
+        else f"Ray, {executor['workers']} CPUs on {executor['nodes']} node(s)"
     )
-    return where
+    return where if workers_counted else f"{where}; CPU time is the driver's only"
 
 
 #: What a parallel run must reproduce of a serial one, per row.
@@ -594,6 +598,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "executor": ran_on,
         "wall_s": wall,
         "cpu_s": cpu,
+        "cpu_counts_workers": True,
         "serial_reference": (
             None if executor is None or args.append else serial_reference(RESULTS / "robustness.json", tasks, rows)
         ),
@@ -613,7 +618,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 kept.append({**old, "controllers": left})
         runs = kept + runs
     with (RESULTS / "robustness.csv").open("w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
+        # Rows kept by --append from an older run may lack a newer column (cpu_s): it stays empty there.
+        writer = csv.DictWriter(handle, fieldnames=list(dict.fromkeys(k for r in rows for k in r)))
         writer.writeheader()
         writer.writerows(rows)
     plot(rows, cats, RESULTS / "robustness.png")

@@ -279,7 +279,7 @@ def test_ray_reproduces_a_robustness_grid_point(local_ray: Any) -> None:
         on_ray = robustness.run(cats, suite, policies, progress=False, executor="ray")
     finally:
         cloudpickle.unregister_pickle_by_value(robustness)
-    drop = ("wall_s",)
+    drop = ("wall_s", "cpu_s")
     assert [{k: v for k, v in r.items() if k not in drop} for r in on_ray] == [
         {k: v for k, v in r.items() if k not in drop} for r in serial
     ]

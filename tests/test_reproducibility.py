@@ -12,7 +12,7 @@ def small_run(robustness) -> list[dict]:
     cats = [dataclasses.replace(c, values=c.values[-1:]) for c in robustness.categories(quick=True) if c.name in wanted]
     policies = {name: p for name, p in robustness.controllers(include_agents=False).items() if "paper" not in name}
     rows = robustness.run(cats, tasks, policies, progress=False)
-    return [{k: v for k, v in row.items() if k != "wall_s"} for row in rows]
+    return [{k: v for k, v in row.items() if k not in ("wall_s", "cpu_s")} for row in rows]
 
 
 def test_the_robustness_benchmark_is_reproducible(robustness) -> None:

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
+
+import cloudpickle
 import pytest
 
 from underactuated2r.envs.perturbations import ActionDelay, EncoderQuantization
@@ -135,3 +138,18 @@ def test_a_stopped_run_resumes_without_running_its_finished_controllers_again(
     other_grid = [c for c in robustness.categories(quick=True) if c.name == "mismatch l1"]
     with pytest.raises(SystemExit, match="grids"):
         robustness.measure(other_grid, tasks, policies, partial, resume=True)
+
+
+def test_a_parallel_run_counts_the_cpu_time_of_its_worker_processes(robustness, tmp_path) -> None:
+    (cat,) = [c for c in robustness.categories(quick=True) if c.name == "torque noise"]
+    cats = [dataclasses.replace(cat, values=cat.values[-1:])]
+    policies = {"paper scheme (printed)": robustness.controllers(include_agents=False)["paper scheme (printed)"]}
+    # Imported by a test, not run as a script, its closures must be told to travel by value.
+    cloudpickle.register_pickle_by_value(robustness)
+    try:
+        rows, _, cpu = robustness.measure(cats, robustness.suite(1), policies, tmp_path / "partial.json", executor=2)
+    finally:
+        cloudpickle.unregister_pickle_by_value(robustness)
+    # The episodes ran in two worker processes: this process's own CPU time does not include them.
+    assert all(r["cpu_s"] > 0 for r in rows)
+    assert cpu >= sum(r["cpu_s"] for r in rows)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import sys
+import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -67,6 +68,8 @@ class EpisodeRecord:
     states: np.ndarray | None = None
     torques: np.ndarray | None = None
     diagnostics: dict[str, Any] = field(default_factory=dict)
+    #: CPU seconds of the episode in the process that ran it (a worker's, under a parallel executor).
+    cpu_s: float = 0.0
 
     def as_row(self) -> dict[str, Any]:
         x0, tgt = self.task.initial_state, self.task.target
@@ -93,6 +96,11 @@ class EvaluationResult:
 
     def rows(self) -> list[dict[str, Any]]:
         return [r.as_row() for r in self.records]
+
+    @property
+    def cpu_s(self) -> float:
+        """CPU seconds of all episodes, summed over the processes that ran them."""
+        return float(sum(r.cpu_s for r in self.records))
 
 
 def summarize(metrics: Sequence[EpisodeMetrics]) -> dict[str, float]:
@@ -254,6 +262,7 @@ def _one_torch_thread() -> Iterator[None]:
 
 
 def _run_episode(job: _EpisodeJob, i: int, task: Task) -> EpisodeRecord:
+    cpu_started = time.process_time()
     env = job.env_factory(i, task) if job.env_factory is not None else gym.make(job.env_id, **job.env_kwargs)
     try:
         episode_policy = job.build(env)
@@ -272,6 +281,7 @@ def _run_episode(job: _EpisodeJob, i: int, task: Task) -> EpisodeRecord:
         states=states if keep else None,
         torques=torques if keep else None,
         diagnostics=diagnostics,
+        cpu_s=time.process_time() - cpu_started,
     )
 
 
