@@ -590,6 +590,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         policies = {k: v for k, v in policies.items() if args.only in k}
     partial = RESULTS / "robustness_partial.json"
     rows, wall, cpu = measure(cats, tasks, policies, partial, resume=args.resume, executor=executor)
+    this_run_wall = wall
     partial.unlink(missing_ok=True)
     ran_on = describe_executor(executor)
     record = {
@@ -636,7 +637,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             "runs": runs,
         },
     )
-    print(f"wrote {RESULTS / 'robustness.md'} ({wall:.0f} s)")
+    print(f"wrote {RESULTS / 'robustness.md'} ({this_run_wall:.0f} s of measuring)")
     return 0
 
 
