@@ -5,7 +5,8 @@
 
 1. Every committed ``apg_cycle``, ``apg_ppo_cycle`` and ``loop_cycle`` seed, loaded with ``SB3Agent.load`` and run on
    ``Underactuated2R-v0`` by ``evaluate_policy`` on ``random_suite(100, seed=10000)``:
-   success and median convergence time at the four tolerances of ``baselines/compare.py``.
+   success and median convergence time at the four tolerances of ``baselines/compare.py``,
+   and how the episodes that miss 0.01 rad end (running away, near the target, or further).
 2. **One-cycle contraction by error size.** From rest tasks of the default distribution
    (development seed 7777) with both errors multiplied by a factor, the ratio of the
    cycle-end distance to the start distance, ``d = sqrt(e1^2 + e2^2 + (w dtheta)^2)``,
@@ -68,6 +69,7 @@ def evaluation(folder: Path, n: int) -> tuple[dict[str, Any], dict[str, Any]]:
     outcomes: dict[str, Any] = {
         "final_error": [r.metrics.final_error for r in result.records],
         "target_theta2": [abs(float(wrap_angle(r.task.target[1]))) for r in result.records],
+        **cycle_starts(result.records, agent.cycle_policy.executor.n_steps),
     }
     for pos, vel in compare.TOLERANCES:
         outcomes[f"success_{pos:g}rad"] = [
@@ -79,6 +81,51 @@ def evaluation(folder: Path, n: int) -> tuple[dict[str, Any], dict[str, Any]]:
             for r in result.records
         ]
     return imitation.tolerance_summary(result), outcomes
+
+
+#: A passive-joint speed (rad/s) at a cycle start beyond which an episode has run away: the loops
+#: and their labels start at rest or close to it, and a cycle from such a speed clips its torque.
+RUNAWAY_SPEED = 5.0
+
+
+def cycle_starts(records: list[Any], steps: int) -> dict[str, list[float]]:
+    """Per episode, at its cycle starts (every ``steps`` control steps): the position error after the first
+    cycle, and the peak passive-joint speed after it."""
+    first, peak = [], []
+    for r in records:
+        starts = r.states[::steps]
+        error = np.hypot(wrap_angle(r.task.target[0] - starts[:, 0]), wrap_angle(r.task.target[1] - starts[:, 1]))
+        first.append(float(error[1]) if error.size > 1 else math.nan)
+        peak.append(float(np.max(np.abs(starts[1:, 3]))) if len(starts) > 1 else 0.0)
+    return {"first_cycle_error": first, "peak_cycle_start_speed2": peak}
+
+
+def failure_modes(per_seed: dict[str, dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per agent row, over all seeds: how the episodes that miss 0.01 rad end, and where their first cycle lands."""
+    out = []
+    for row in AGENT_ROWS:
+        members = [v for k, v in per_seed.items() if k.split("/")[0] == row]
+        if not members:
+            continue
+        pooled = {key: np.concatenate([m[key] for m in members]) for key in members[0]}
+        ok = pooled["success_0.01rad"] > 0.5
+        failed = ~ok
+        ran_away = failed & (pooled["peak_cycle_start_speed2"] > RUNAWAY_SPEED)
+        near = failed & ~ran_away & (pooled["final_error"] < 0.1)
+        first = pooled["first_cycle_error"]
+        out.append(
+            {
+                "agent": row,
+                "episodes": int(ok.size),
+                "failed": int(failed.sum()),
+                "ran_away": int(ran_away.sum()),
+                "ended_within_0.1rad": int(near.sum()),
+                "other": int((failed & ~ran_away & ~near).sum()),
+                "first_cycle_error_median_success": float(np.median(first[ok])) if ok.any() else math.nan,
+                "first_cycle_error_median_failed": float(np.median(first[failed])) if failed.any() else math.nan,
+            }
+        )
+    return out
 
 
 def interquartile_means(per_seed: dict[str, dict[str, Any]], reps: int) -> list[dict[str, Any]]:
@@ -259,6 +306,24 @@ def markdown(data: dict[str, Any], command: str) -> str:
         )
     lines += [
         "",
+        "## How the missed episodes end",
+        "",
+        "All seeds' episodes of each agent that miss 0.01 rad, by how they end: *ran away* if the passive"
+        f" joint turns faster than {RUNAWAY_SPEED:g} rad/s at a later cycle start (the loops start at rest),"
+        " else *within 0.1 rad* or *further*. Beside them, the median position"
+        " error after the first cycle, of the episodes that converge and of those that miss.",
+        "",
+        "| agent | episodes | missed | ran away | within 0.1 rad | further | first-cycle error, converged (rad)"
+        " | first-cycle error, missed (rad) |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for e in data["failure_modes"]:
+        lines.append(
+            f"| {e['agent']} | {e['episodes']} | {e['failed']} | {e['ran_away']} | {e['ended_within_0.1rad']} "
+            f"| {e['other']} | {e['first_cycle_error_median_success']:.3g} | {e['first_cycle_error_median_failed']:.3g} |"
+        )
+    lines += [
+        "",
         "## One-cycle contraction by error size",
         "",
         f"{data['contraction_states']} rest tasks per size (development seed {ANALYSIS_SEED}), errors times the factor;"
@@ -326,6 +391,7 @@ def main(argv: list[str] | None = None) -> int:
         "bootstrap_reps": reps,
         "iqm": interquartile_means(per_seed, reps),
         "by_angle": success_by_angle(per_seed),
+        "failure_modes": failure_modes(per_seed),
         "expert": expert_maneuvers(labels),
         "local_descent": local_descent(n_states // 4 if not args.quick else 8, descent),
     }

@@ -303,3 +303,41 @@ def test_more_dagger_rounds_on_a_finished_seed_end_where_a_run_with_them_from_th
     again = loop_steering.train(0, tmp_path / "extended" / "seed0", two, "test")
     assert again["dagger"] == extended["dagger"] and again["budget"] == extended["budget"]
     assert (tmp_path / "extended" / "seed0" / "model.zip").stat().st_mtime_ns == saved  # already trained
+
+
+def test_the_learned_steering_report_splits_missed_episodes_by_how_they_end() -> None:
+    from types import SimpleNamespace
+
+    benchmarks = str(ROOT / "benchmarks")
+    sys.path.insert(0, benchmarks)
+    try:
+        import learned_steering
+    finally:
+        sys.path.remove(benchmarks)
+
+    # One episode of 3 cycles of 2 steps: rest, 0.3 rad off with the passive joint at 7 rad/s, then 0.2 rad off.
+    target = np.array([0.5, 1.0])
+    states = np.zeros((7, 4))
+    states[:, :2] = target
+    states[2, :] = [0.5, 1.3, 0.0, 7.0]
+    states[3, 3] = 50.0  # inside a cycle: not a cycle start, so not counted
+    states[4, :] = [0.5, 0.8, 0.0, -1.0]
+    record = SimpleNamespace(task=SimpleNamespace(target=target), states=states)
+    starts = learned_steering.cycle_starts([record], steps=2)
+    assert starts["first_cycle_error"] == [pytest.approx(0.3)]
+    assert starts["peak_cycle_start_speed2"] == [pytest.approx(7.0)]
+
+    per_seed = {
+        "loop_cycle/seed0": {
+            "success_0.01rad": np.array([1.0, 0.0, 0.0, 0.0]),
+            "final_error": np.array([1e-3, 0.05, 0.05, 1.5]),
+            "peak_cycle_start_speed2": np.array([0.1, 9.0, 0.2, 0.3]),
+            "first_cycle_error": np.array([0.02, 0.4, 0.1, 0.6]),
+        }
+    }
+    (modes,) = learned_steering.failure_modes(per_seed)
+    assert (modes["episodes"], modes["failed"]) == (4, 3)
+    # The runaway is counted as such even though it ended within 0.1 rad.
+    assert (modes["ran_away"], modes["ended_within_0.1rad"], modes["other"]) == (1, 1, 1)
+    assert modes["first_cycle_error_median_success"] == pytest.approx(0.02)
+    assert modes["first_cycle_error_median_failed"] == pytest.approx(0.4)
