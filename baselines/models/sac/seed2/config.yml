@@ -2,32 +2,35 @@ algo: sac
 env_id: Underactuated2R-v0
 env_kwargs: {}
 seed: 2
-n_envs: 1
+n_envs: 16
 hyperparams_file: baselines/hyperparams/sac.yml
 hyperparams:
-  n_timesteps: 100000.0
+  n_envs: 16
+  n_timesteps: 1000000.0
   policy: MlpPolicy
   learning_rate: 0.00073
-  buffer_size: 300000
+  buffer_size: 1000000
   batch_size: 256
   ent_coef: auto
   gamma: 0.995
   tau: 0.02
-  train_freq: 8
-  gradient_steps: 8
+  train_freq: 1
+  gradient_steps: 2
   learning_starts: 10000
   use_sde: true
   policy_kwargs: dict(log_std_init=-3, net_arch=[256, 256])
 budget:
-  env_steps: 100000
-  wall_time_s: 1054.7
+  env_steps: 1000000
+  wall_time_s: 2582.2
+  cpu_time_s: 2573.4
 final_dev_evaluation:
   n: 10.0
   success_rate: 0.0
   convergence_time_median: .nan
   convergence_time_p90: .nan
-  final_error_median: 0.9673558167984124
-  final_error_max: 3.1252560134363665
-  peak_torque_median: 2.1024541556835175
-  effort_median: 0.07668947342712373
+  final_error_median: 0.8105835641485784
+  final_error_max: 3.094174060716359
+  peak_torque_median: 2.24992573261261
+  effort_median: 0.06055853834577274
 command: python baselines/train.py --algo sac --seed 2 --no-progress
+git_commit: a310a7ea8b1c85f064a3fca91a997636d6d7c24b
