@@ -611,13 +611,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise SystemExit("--append: results/robustness.json was run on another task suite")
         replaced = {_row_family(name) for name in policies}
         rows = [r for r in previous["rows"] if _row_family(r["controller"]) not in replaced] + rows
-        wall, cpu = wall + previous.get("wall_s", 0.0), cpu + previous.get("cpu_s", 0.0)
         kept = []
         for old in previous.get("runs", []):
             left = [name for name in old["controllers"] if _row_family(name) not in replaced]
             if left:
                 kept.append({**old, "controllers": left})
         runs = kept + runs
+        # The totals of the runs the table lists, not of runs whose rows were all replaced.
+        wall, cpu = sum(r["wall_s"] for r in runs), sum(r["cpu_s"] for r in runs)
     with (RESULTS / "robustness.csv").open("w", newline="") as handle:
         # Rows kept by --append from an older run may lack a newer column (cpu_s): it stays empty there.
         writer = csv.DictWriter(handle, fieldnames=list(dict.fromkeys(k for r in rows for k in r)))

@@ -153,3 +153,34 @@ def test_a_parallel_run_counts_the_cpu_time_of_its_worker_processes(robustness, 
     # The episodes ran in two worker processes: this process's own CPU time does not include them.
     assert all(r["cpu_s"] > 0 for r in rows)
     assert cpu >= sum(r["cpu_s"] for r in rows)
+
+
+def test_an_appended_run_totals_the_runs_it_keeps_not_the_ones_it_replaces(robustness, tmp_path, monkeypatch) -> None:
+    import json
+
+    import common
+
+    monkeypatch.setattr(robustness, "RESULTS", tmp_path)
+    monkeypatch.setattr(common, "RESULTS", tmp_path)
+    cats, tasks = robustness.categories(quick=True), robustness.suite(0)
+    kept = [
+        {"controller": "KEPT (seed0)", "category": c.name, "value": v, "n": len(tasks), "success": 0.0,
+         "final_error_median": 1.0, "convergence_time_median": float("nan"), "wall_s": 1.0}
+        for c in cats for v in c.values
+    ]  # fmt: skip
+    commit = {"commit": "abc", "dirty": False}
+    runs = [
+        {"controllers": ["paper scheme (printed)"], "commit": commit, "executor": None, "wall_s": 6000.0, "cpu_s": 5000.0},
+        {"controllers": ["KEPT (seed0)"], "commit": commit, "executor": None, "wall_s": 60.0, "cpu_s": 50.0},
+    ]  # fmt: skip
+    previous = {"tasks": [t.name for t in tasks], "rows": kept, "runs": runs, "wall_s": 6060.0, "cpu_s": 5050.0}
+    (tmp_path / "robustness.json").write_text(json.dumps(previous))
+
+    robustness.main(["--quick", "--n-random", "0", "--no-agents", "--only", "paper", "--append"])
+    written = json.loads((tmp_path / "robustness.json").read_text())
+    assert [r["controllers"] for r in written["runs"]] == [["KEPT (seed0)"], ["paper scheme (printed)"]]
+    this_run = written["runs"][-1]
+    # The replaced paper run's 6000 s are gone from the totals; the kept run's 60 s stay.
+    assert written["wall_s"] == pytest.approx(60.0 + this_run["wall_s"])
+    assert written["cpu_s"] == pytest.approx(50.0 + this_run["cpu_s"])
+    assert {r["controller"] for r in written["rows"]} == {"KEPT (seed0)", "paper scheme (printed)"}
