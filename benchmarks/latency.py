@@ -177,6 +177,41 @@ def outcome_rows(results: dict[str, dict[str, Any]], labels: dict[str, str], dt:
     return rows
 
 
+def searches(diagnostics: dict[str, Any], dt: float) -> tuple[int, float]:
+    """An episode's failed plan searches, and the control time they took (0 for a synchronous search)."""
+    failed = [c for c in diagnostics["cycles"] if not c.get("success", True)]
+    return len(failed), sum((c.get("plan_steps") or 0) for c in failed) * dt
+
+
+def missed_rows(tasks: list[Task], results: dict[str, dict[str, Any]], dt: float) -> list[str]:
+    """The tasks the real-time expert misses, beside the synchronous expert's run of the same task."""
+    rows = []
+    for task, sync_m, sync_d, rt_m, rt_d in zip(
+        tasks, results["sync"]["metrics"], results["sync"]["diagnostics"],
+        results["realtime"]["metrics"], results["realtime"]["diagnostics"], strict=True,
+    ):  # fmt: skip
+        if rt_m.success:
+            continue
+        sync_failed, _ = searches(sync_d, dt)
+        rt_failed, rt_time = searches(rt_d, dt)
+        rows.append(
+            f"| {task.name} | {float(task.target[1]):+.2f} | {sync_failed}, {fmt(sync_m.convergence_time, '.2f')} |"
+            f" {rt_failed}, {rt_time:.2f} | {fmt(rt_m.final_error, '.3g')} |"
+        )
+    if not rows:
+        return ["The real-time expert converges on every task."]
+    return [
+        "Tasks the real-time expert misses. Beside each: both experts' failed plan searches (no plan inside the"
+        " torque limit; the expert brakes and retries) and the control time the real-time expert's took. A"
+        " synchronous search takes no control time; a real-time one takes the control steps it is spread over.",
+        "",
+        "| task | target theta2 (rad) | synchronous: failed searches, conv. time (s) | real-time: failed searches,"
+        " control time on them (s) | real-time final error (rad) |",
+        "|---|---:|---|---|---:|",
+        *rows,
+    ]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--quick", action="store_true", help="10 random, 5 mismatch and 5 trade-off tasks")
@@ -266,6 +301,8 @@ def main() -> None:
         f" at their start, {int(rt_cycles['refine_failures'])} refinements short of the tolerance,"
         f" {int(rt_cycles['plans_discarded'])} plans discarded, {int(rt_cycles['planner_failures'])} failed plans.",
         "",
+        *missed_rows(suite, random_results, dt),
+        "",
         "## (c) Paper cases",
         "",
         outcome_header,
@@ -300,6 +337,8 @@ def main() -> None:
             f" {fmt(c['H_change_ahead_median'])}, {fmt(c['H_change_ahead_max'])} |"
         )
     lines += [
+        "",
+        *missed_rows(mismatch_tasks, mismatch, dt),
         "",
         "Latency on the mismatch suite:",
         "",

@@ -20,3 +20,14 @@ def robustness() -> ModuleType:
     finally:
         sys.path.remove(str(BENCHMARKS))
     return module
+
+
+@pytest.fixture(scope="session")
+def latency_benchmark() -> ModuleType:
+    """``benchmarks/latency.py`` as a module."""
+    sys.path.insert(0, str(BENCHMARKS))  # the script imports its siblings ``common`` and ``expert``
+    try:
+        import latency as module
+    finally:
+        sys.path.remove(str(BENCHMARKS))
+    return module

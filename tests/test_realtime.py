@@ -282,3 +282,29 @@ def test_bad_real_time_settings_name_the_field(kwargs: dict[str, Any], field: st
 def test_bad_work_accounts_name_the_field(kwargs: dict[str, float], field: str) -> None:
     with pytest.raises(ValueError, match=field):
         PlanningWork(**kwargs)
+
+
+def test_the_latency_report_lists_each_real_time_miss_beside_the_synchronous_run(latency_benchmark) -> None:
+    from types import SimpleNamespace
+
+    tasks = random_suite(2, seed=1234)
+    failed_sync = {"cycles": [{"success": False, "plan_steps": None}, {"success": True, "plan_steps": None}]}
+    failed_rt = {"cycles": [{"success": False, "plan_steps": 240}, {"success": False, "plan_steps": 544},
+                            {"success": True, "plan_steps": 30}]}  # fmt: skip
+    fine = {"cycles": [{"success": True, "plan_steps": 12}]}
+    results = {
+        "sync": {"metrics": [SimpleNamespace(success=True, convergence_time=2.5, final_error=1e-6)] * 2,
+                 "diagnostics": [failed_sync, fine]},
+        "realtime": {"metrics": [SimpleNamespace(success=False, convergence_time=math.nan, final_error=0.27),
+                                 SimpleNamespace(success=True, convergence_time=0.9, final_error=1e-6)],
+                     "diagnostics": [failed_rt, fine]},
+    }  # fmt: skip
+    assert latency_benchmark.searches(failed_rt, 0.01) == (2, pytest.approx(7.84))
+    assert latency_benchmark.searches(failed_sync, 0.01) == (1, 0.0)
+    rows = [
+        line for line in latency_benchmark.missed_rows(tasks, results, 0.01) if line.startswith(f"| {tasks[0].name}")
+    ]
+    assert rows == [f"| {tasks[0].name} | {tasks[0].target[1]:+.2f} | 1, 2.50 | 2, 7.84 | 0.27 |"]
+    assert not any(tasks[1].name in line for line in latency_benchmark.missed_rows(tasks, results, 0.01))
+    results["realtime"]["metrics"][0] = SimpleNamespace(success=True, convergence_time=3.0, final_error=1e-6)
+    assert latency_benchmark.missed_rows(tasks, results, 0.01) == ["The real-time expert converges on every task."]
