@@ -84,8 +84,13 @@ def evaluation(folder: Path, n: int) -> tuple[dict[str, Any], dict[str, Any]]:
 
 
 #: A passive-joint speed (rad/s) at a cycle start beyond which an episode has run away: the loops
-#: and their labels start at rest or close to it, and a cycle from such a speed clips its torque.
+#: and their labels start at rest or close to it.
 RUNAWAY_SPEED = 5.0
+
+
+def seeds_of(per_seed: dict[str, dict[str, Any]], row: str) -> list[dict[str, Any]]:
+    """The per-episode outcomes of every seed of an agent row (``per_seed`` is keyed ``"<row>/seed<k>"``)."""
+    return [v for k, v in per_seed.items() if k.split("/")[0] == row]
 
 
 def cycle_starts(records: list[Any], steps: int) -> dict[str, list[float]]:
@@ -104,7 +109,7 @@ def failure_modes(per_seed: dict[str, dict[str, Any]]) -> list[dict[str, Any]]:
     """Per agent row, over all seeds: how the episodes that miss 0.01 rad end, and where their first cycle lands."""
     out = []
     for row in AGENT_ROWS:
-        members = [v for k, v in per_seed.items() if k.split("/")[0] == row]
+        members = seeds_of(per_seed, row)
         if not members:
             continue
         pooled = {key: np.concatenate([m[key] for m in members]) for key in members[0]}
@@ -133,7 +138,7 @@ def interquartile_means(per_seed: dict[str, dict[str, Any]], reps: int) -> list[
     names = ["final_error", "success_0.1rad", "success_0.01rad"]
     out = []
     for row in AGENT_ROWS:
-        members = [v for k, v in per_seed.items() if k.split("/")[0] == row]
+        members = seeds_of(per_seed, row)
         if not members:
             continue
         matrix = np.stack([np.column_stack([m[name] for m in members]) for name in names], axis=-1)
@@ -153,7 +158,7 @@ def success_by_angle(per_seed: dict[str, dict[str, Any]]) -> list[dict[str, Any]
     """Per agent row and band of the target's ``|theta2|``: episodes and success at 0.1 and 0.01 rad, over all seeds."""
     out = []
     for row in AGENT_ROWS:
-        members = [v for k, v in per_seed.items() if k.split("/")[0] == row]
+        members = seeds_of(per_seed, row)
         if not members:
             continue
         angle = np.concatenate([m["target_theta2"] for m in members])
