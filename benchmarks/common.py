@@ -80,11 +80,17 @@ def csv_header(record: dict[str, Any]) -> str:
     return "".join(f"# {key}: {value}\n" for key, value in flat.items())
 
 
-def write_results(name: str, markdown: str, data: dict[str, Any], folder: Path | None = None) -> tuple[Path, Path]:
-    """Write ``<folder>/<name>.md`` and ``<folder>/<name>.json`` (default ``RESULTS``); both carry the machine record."""
+def write_results(
+    name: str, markdown: str, data: dict[str, Any], folder: Path | None = None, record: dict[str, Any] | None = None
+) -> tuple[Path, Path]:
+    """Write ``<folder>/<name>.md`` and ``<folder>/<name>.json`` (default ``RESULTS``); both carry the machine record.
+
+    ``record`` is the machine record of the run that measured ``data`` when this process
+    only writes it again (default: this process's own).
+    """
     folder = RESULTS if folder is None else folder
     folder.mkdir(parents=True, exist_ok=True)
-    record = machine_record()
+    record = machine_record() if record is None else record
     md_path, json_path = folder / f"{name}.md", folder / f"{name}.json"
     md_path.write_text(markdown.rstrip() + "\n\n## Machine\n\n" + machine_markdown(record))
     json_path.write_text(json.dumps({"machine": record, **data}, indent=2, default=float) + "\n")

@@ -6,6 +6,7 @@ Usage::
     .venv/bin/python benchmarks/robustness.py --quick    # grid end points only, 3 paper cases + 2 random tasks
     .venv/bin/python benchmarks/robustness.py --executor ray   # each grid point's episodes on a Ray cluster
     .venv/bin/python benchmarks/robustness.py --resume         # go on from a stopped run's partial file
+    .venv/bin/python benchmarks/robustness.py --render         # rewrite the .md, .csv and .png from the .json
 
 For every category (model mismatch in m2, l1, lc2 and I2; measurement noise; torque
 noise; actuator lag; action and observation delay; an impulse on the passive joint after
@@ -63,7 +64,7 @@ from underactuated2r.evaluation.executors import (
 from underactuated2r.model import ArmParameters
 from underactuated2r.tasks import EVALUATION_SEED, Task, paper_cases, random_suite
 
-from common import RESULTS, git_revision, write_results
+from common import RESULTS, git_revision, machine_record, write_results
 
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = ROOT / "baselines" / "models"
@@ -413,6 +414,7 @@ def markdown(
     cpu: float,
     quick: bool,
     runs: Sequence[dict[str, Any]] = (),
+    rendered: dict[str, Any] | None = None,
 ) -> str:
     names = list(dict.fromkeys(r["controller"] for r in rows))
     score = scores(rows)
@@ -424,7 +426,7 @@ def markdown(
         + f"), 10 s episodes, episode i reset with seed {EVALUATION_SEED} + i (which also seeds the noise)."
         f" Success: |e| ≤ 0.01 rad and |θ̇| ≤ 0.05 rad/s held to the end. Controllers keep the nominal model."
         f" Wall time {wall / 60:.1f} min, CPU time {cpu / 60:.1f} min{' (--quick)' if quick else ''}"
-        " over the runs below (the machine is shared, so wall time depends on its load).",
+        f"{uncounted_note(runs)} over the runs below (the machine is shared, so wall time depends on its load).",
         "",
         "## Robustness score (mean over categories of the mean success over each grid)",
         "",
@@ -472,10 +474,29 @@ def markdown(
                 f" {reference['wall_s'] / record['wall_s']:.2f}x"
             )
             lines.append(
-                f"| {', '.join(record['controllers'])} | `{commit}` | {executor_text(record['executor'], record.get('cpu_counts_workers', False))} |"
+                f"| {', '.join(record['controllers'])} | `{commit}` | {executor_text(record['executor'], counts_workers(record))} |"
                 f" {record['wall_s'] / 60:.1f} | {record['cpu_s'] / 60:.1f} | {against} |"
             )
+    if rendered:
+        lines += [
+            "",
+            f"Written again from `robustness.json` by `{rendered['command']}` at commit"
+            f" `{rendered['commit'][:10]}` ({rendered['date']}), measuring nothing; the machine record below is"
+            " that of the last measuring run.",
+        ]
     return "\n".join(lines)
+
+
+def counts_workers(run: dict[str, Any]) -> bool:
+    """Whether a run's CPU time includes its worker processes' (a serial run has none)."""
+    executor = run.get("executor")
+    return executor is None or executor["executor"] == "serial" or bool(run.get("cpu_counts_workers", False))
+
+
+def uncounted_note(runs: Sequence[dict[str, Any]]) -> str:
+    """What the CPU total leaves out: the workers of runs recorded before their CPU time was counted."""
+    missing = sum(not counts_workers(run) for run in runs)
+    return f" (without the worker processes of {missing} of the {len(runs)} runs)" if missing else ""
 
 
 def executor_text(executor: dict[str, Any] | None, workers_counted: bool = True) -> str:
@@ -562,6 +583,61 @@ def _row_family(name: str) -> str:
     return match.group(1) if match else name
 
 
+def write_all(
+    rows: list[dict[str, Any]],
+    cats: Sequence[Category],
+    tasks: Sequence[Task],
+    wall: float,
+    cpu: float,
+    quick: bool,
+    runs: Sequence[dict[str, Any]],
+    executor: dict[str, Any] | None,
+    record: dict[str, Any] | None = None,
+    rendered: dict[str, Any] | None = None,
+) -> None:
+    """``robustness.csv``, ``.png``, ``.md`` and ``.json`` in ``RESULTS``."""
+    with (RESULTS / "robustness.csv").open("w", newline="") as handle:
+        # Rows kept by --append from an older run may lack a newer column (cpu_s): it stays empty there.
+        writer = csv.DictWriter(handle, fieldnames=list(dict.fromkeys(k for r in rows for k in r)))
+        writer.writeheader()
+        writer.writerows(rows)
+    plot(rows, cats, RESULTS / "robustness.png")
+    data = {
+        "rows": rows,
+        "scores": scores(rows),
+        "tasks": [t.name for t in tasks],
+        "wall_s": wall,
+        "cpu_s": cpu,
+        "executor": executor,
+        "runs": list(runs),
+    }
+    if rendered:
+        data["rendered"] = rendered
+    write_results("robustness", markdown(rows, cats, tasks, wall, cpu, quick, runs, rendered), data, record=record)
+
+
+def render() -> None:
+    """Write ``robustness.md``, ``.csv`` and ``.png`` again from ``robustness.json``, totals from its runs."""
+    saved = json.loads((RESULTS / "robustness.json").read_text())
+    rows, runs = saved["rows"], saved.get("runs", [])
+    grid = {(r["category"], r["value"]) for r in rows}
+    for quick in (False, True):
+        cats = [c for c in categories(quick) if any(r["category"] == c.name for r in rows)]
+        if grid == {(c.name, v) for c in cats for v in c.values}:
+            break
+    else:
+        raise SystemExit("--render: the rows of results/robustness.json match neither the full nor the quick grids")
+    tasks = suite(len(saved["tasks"]) - 3)
+    if [t.name for t in tasks] != saved["tasks"]:
+        raise SystemExit("--render: results/robustness.json was run on another task suite")
+    wall, cpu = (
+        (sum(r["wall_s"] for r in runs), sum(r["cpu_s"] for r in runs)) if runs else (saved["wall_s"], saved["cpu_s"])
+    )
+    now = machine_record()
+    rendered = {"command": now["command"], "commit": now["git"]["commit"], "date": now["date"]}
+    write_all(rows, cats, tasks, wall, cpu, quick, runs, saved.get("executor"), saved["machine"], rendered)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--quick", action="store_true", help="grid end points, 2 random tasks")
@@ -579,8 +655,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="go on from results/robustness_partial.json, written after each controller of a stopped run"
         " (same commit, grids and suite); its controllers are not run again",
     )
+    parser.add_argument(
+        "--render",
+        action="store_true",
+        help="measure nothing: write the .md, .csv and .png again from results/robustness.json",
+    )
     add_executor_arguments(parser)
     args = parser.parse_args(argv)
+    if args.render:
+        render()
+        print(f"wrote {RESULTS / 'robustness.md'} from {RESULTS / 'robustness.json'}")
+        return 0
     executor = executor_from_options(args.executor, args.workers)
     n_random = args.n_random if args.n_random is not None else (2 if args.quick else 7)
     cats, tasks = categories(args.quick), suite(n_random)
@@ -619,25 +704,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         runs = kept + runs
         # The totals of the runs the table lists, not of runs whose rows were all replaced.
         wall, cpu = sum(r["wall_s"] for r in runs), sum(r["cpu_s"] for r in runs)
-    with (RESULTS / "robustness.csv").open("w", newline="") as handle:
-        # Rows kept by --append from an older run may lack a newer column (cpu_s): it stays empty there.
-        writer = csv.DictWriter(handle, fieldnames=list(dict.fromkeys(k for r in rows for k in r)))
-        writer.writeheader()
-        writer.writerows(rows)
-    plot(rows, cats, RESULTS / "robustness.png")
-    write_results(
-        "robustness",
-        markdown(rows, cats, tasks, wall, cpu, args.quick, runs),
-        {
-            "rows": rows,
-            "scores": scores(rows),
-            "tasks": [t.name for t in tasks],
-            "wall_s": wall,
-            "cpu_s": cpu,
-            "executor": ran_on,
-            "runs": runs,
-        },
-    )
+    write_all(rows, cats, tasks, wall, cpu, args.quick, runs, ran_on)
     print(f"wrote {RESULTS / 'robustness.md'} ({this_run_wall:.0f} s of measuring)")
     return 0
 

@@ -184,3 +184,49 @@ def test_an_appended_run_totals_the_runs_it_keeps_not_the_ones_it_replaces(robus
     assert written["wall_s"] == pytest.approx(60.0 + this_run["wall_s"])
     assert written["cpu_s"] == pytest.approx(50.0 + this_run["cpu_s"])
     assert {r["controller"] for r in written["rows"]} == {"KEPT (seed0)", "paper scheme (printed)"}
+
+
+def test_render_rewrites_the_tables_from_the_json_with_the_totals_of_its_runs(
+    robustness, tmp_path, monkeypatch
+) -> None:
+    import json
+
+    import common
+
+    monkeypatch.setattr(robustness, "RESULTS", tmp_path)
+    monkeypatch.setattr(common, "RESULTS", tmp_path)
+    robustness.main(["--quick", "--n-random", "0", "--no-agents", "--only", "paper"])
+    measured = json.loads((tmp_path / "robustness.json").read_text())
+    older = {
+        "controllers": ["OLDER (seed0)"], "commit": {"commit": "abc", "dirty": False},
+        "executor": {"executor": "processes", "workers": 2}, "wall_s": 120.0, "cpu_s": 6.0,
+    }  # fmt: skip
+    # A header total that disagrees with the runs, as an --append before the fix wrote it.
+    stale = {**measured, "runs": [older, *measured["runs"]], "wall_s": 99_999.0, "cpu_s": 99_999.0}
+    (tmp_path / "robustness.json").write_text(json.dumps(stale))
+
+    assert robustness.main(["--render"]) == 0
+    written = json.loads((tmp_path / "robustness.json").read_text())
+    text = (tmp_path / "robustness.md").read_text()
+    wall = 120.0 + measured["runs"][0]["wall_s"]
+    assert written["wall_s"] == pytest.approx(wall)
+    assert f"Wall time {wall / 60:.1f} min" in text
+    assert "without the worker processes of 1 of the 2 runs" in text
+    assert written["rows"] == measured["rows"]
+    # The machine record stays the measuring run's; the rewrite is recorded beside it.
+    assert written["machine"] == measured["machine"]
+    assert set(written["rendered"]) == {"command", "commit", "date"}
+    assert f"at commit `{written['rendered']['commit'][:10]}`" in text
+
+
+def test_render_refuses_a_json_whose_rows_fit_no_grid(robustness, tmp_path, monkeypatch) -> None:
+    import json
+
+    import common
+
+    monkeypatch.setattr(robustness, "RESULTS", tmp_path)
+    monkeypatch.setattr(common, "RESULTS", tmp_path)
+    row = {"controller": "X", "category": "torque noise", "value": 123.0, "success": 0.0}
+    (tmp_path / "robustness.json").write_text(json.dumps({"rows": [row], "tasks": [], "runs": [], "machine": {}}))
+    with pytest.raises(SystemExit, match="neither the full nor the quick grids"):
+        robustness.main(["--render"])
