@@ -16,6 +16,8 @@ From the same episodes, each (policy, suite) row reports:
 
 * success and median convergence time at the tolerances of ``TOLERANCES``, from the
   shared metrics (``inside_tolerance``, ``convergence_time``);
+* the final error against the start error (``error_reduction``): whether a policy moves the
+  arm towards the target at all;
 * the interquartile mean (IQM) of the final error, and of success at 0.1 and 0.01 rad,
   over all (seed, episode) pairs, with 95 % stratified bootstrap intervals from
   ``rliable`` (see ``iqm_with_intervals``);
@@ -57,7 +59,7 @@ from underactuated2r.evaluation.executors import (  # noqa: E402
     describe_executor,
     executor_from_options,
 )
-from underactuated2r.metrics import convergence_time, inside_tolerance  # noqa: E402
+from underactuated2r.metrics import convergence_time, final_error, inside_tolerance  # noqa: E402
 from underactuated2r.tasks import Task  # noqa: E402
 
 from common import RESULTS, git_revision, write_results  # noqa: E402  (benchmarks/common.py)
@@ -227,7 +229,7 @@ def policy_names() -> list[str]:
 
 def run(quick: bool, executor: Executor = None, only: set[str] | None = None) -> list[dict[str, Any]]:
     """Score every policy (or, with ``only``, just those) on both suites, one row per (policy, seed, suite)."""
-    suites = {"paper": paper_cases(), "random100": random_suite(100, seed=EVALUATION_SEED)}
+    suites = {name: suite_tasks(name) for name in ("paper", "random100")}
     if quick:
         suites = {name: tasks[:1] for name, tasks in suites.items()}
     max_steps = 100 if quick else None
@@ -384,6 +386,48 @@ def iqm_rows(rows: list[dict[str, Any]], reps: int = BOOTSTRAP_REPS) -> list[dic
     return out
 
 
+def suite_tasks(suite: str) -> list[Task]:
+    """The tasks of a suite name of the results file, in the order its episodes are stored."""
+    if suite == "paper":
+        return paper_cases()
+    if suite == "random100":
+        return random_suite(100, seed=EVALUATION_SEED)
+    raise ValueError(f"suite must be 'paper' or 'random100', got {suite!r}")
+
+
+def error_reduction(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per (policy, suite), over all (seed, episode) pairs: how the final error compares with the start error.
+
+    The start error is ``final_error`` (the larger wrapped joint error) of the task's initial
+    state, so the ratio is 1 for a policy that leaves the arm where it started. Returns the
+    share of episodes that end closer than they started, the share that end within a tenth
+    of it, and the median and 90th percentile of the ratio.
+    """
+    out = []
+    for (policy, suite), members in groups(rows).items():
+        if not all("episodes" in m for m in members):
+            continue
+        ratios = []
+        for member in members:
+            final = np.asarray(member["episodes"]["final_error"], dtype=np.float64)
+            tasks = suite_tasks(suite)[: final.size]
+            start = np.array([final_error(task.initial_state, task.target) for task in tasks])
+            ratios.append(final / start)
+        ratio = np.concatenate(ratios)
+        out.append(
+            {
+                "policy": policy,
+                "suite": suite,
+                "episodes": int(ratio.size),
+                "closer": float(np.mean(ratio < 1.0)),
+                "within_a_tenth": float(np.mean(ratio < 0.1)),
+                "ratio_median": float(np.median(ratio)),
+                "ratio_p90": float(np.quantile(ratio, 0.9)),
+            }
+        )
+    return out
+
+
 def seeds_text(agg: dict[str, Any], references: set[str]) -> str:
     if agg["policy"] in references:
         return "1 (deterministic)"
@@ -400,7 +444,11 @@ def acceptance_text(agg: dict[str, Any]) -> str:
     return verdict + " (" + ", ".join(f"{rate:.0%} at {pos:g} rad" for pos, rate, _ in rates) + ")"
 
 
-def markdown(rows: list[dict[str, Any]], intervals: list[dict[str, Any]] | None = None) -> str:
+def markdown(
+    rows: list[dict[str, Any]],
+    intervals: list[dict[str, Any]] | None = None,
+    reduction: list[dict[str, Any]] | None = None,
+) -> str:
     references = {str(r["policy"]) for r in rows if r["seed"] == ""}
     aggregated = aggregate(rows)
     lines = [
@@ -471,6 +519,22 @@ def markdown(rows: list[dict[str, Any]], intervals: list[dict[str, Any]] | None 
                 f"| {entry['policy']} | {entry['suite']} | {entry['seeds']} × {entry['episodes']} | "
                 + " | ".join(cells)
                 + " |"
+            )
+    if reduction:
+        lines += [
+            "",
+            "## Final error against the start error",
+            "",
+            "Over all (seed, episode) pairs: the final error divided by the start error (the larger wrapped joint",
+            "error of the task's initial state). A ratio of 1 leaves the arm as far from the target as it started.",
+            "",
+            "| policy | suite | episodes | ended closer | within a tenth of the start error | ratio median | ratio p90 |",
+            "|---|---|---:|---:|---:|---:|---:|",
+        ]
+        for entry in reduction:
+            lines.append(
+                f"| {entry['policy']} | {entry['suite']} | {entry['episodes']} | {entry['closer']:.0%} "
+                f"| {entry['within_a_tenth']:.0%} | {entry['ratio_median']:.2g} | {entry['ratio_p90']:.2g} |"
             )
     commits = sorted({str(r.get("scored_at", "")) for r in rows} - {""})
     if len(commits) > 1:
@@ -642,12 +706,14 @@ def main(argv: list[str] | None = None) -> int:
         plot_overlay(rows, RESULTS / "comparison_overlay.png")
     reps = QUICK_BOOTSTRAP_REPS if args.quick else BOOTSTRAP_REPS
     intervals = iqm_rows(rows, reps=reps)
+    reduction = error_reduction(rows)
     write_results(
         args.name,
-        markdown(rows, intervals),
+        markdown(rows, intervals, reduction),
         {
             "rows": rows,
             "iqm": intervals,
+            "error_reduction": reduction,
             "statistics": {
                 "tolerances": [list(pair) for pair in TOLERANCES],
                 "bootstrap_reps": reps,

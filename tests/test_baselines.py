@@ -143,6 +143,10 @@ def test_comparison_table_has_the_expected_columns(tmp_path: Path, monkeypatch: 
     for entry in data["iqm"]:
         low, high = entry["final_error_iqm_ci"]
         assert low <= entry["final_error_iqm"] <= high
+    reduction = {(e["policy"], e["suite"]): e for e in data["error_reduction"]}
+    assert set(reduction) == {(r["policy"], r["suite"]) for r in data["rows"]}
+    # Paper case 1 converges within the smoke run's first second.
+    assert reduction["expert", "paper"]["within_a_tenth"] == 1.0
     compare.plot_learning_curves(tmp_path / "curves.png")
     assert (tmp_path / "curves.png").stat().st_size > 0
 
@@ -189,6 +193,24 @@ def test_tolerance_outcomes_of_an_arm_left_at_rest() -> None:
     assert row["episodes"]["success_0.01rad"] == [0.0, 1.0]
     assert row[compare.success_key(0.01)] == 0.5 == row["success_rate"]
     assert row["env_steps"] == row["wall_time_s"] == row["cpu_time_s"] == ""
+
+
+def test_the_error_ratio_is_one_for_an_arm_left_where_it_starts_and_follows_the_suite_order() -> None:
+    import compare  # baselines/compare.py
+
+    tasks = compare.suite_tasks("random100")[:3]
+    left = compare.score("zero", "zero", "", ZeroTorque(), "Underactuated2R-v0", {}, "random100", tasks, 20)
+    # The same final errors stored in reverse order: they no longer belong to their tasks.
+    shuffled = {**left, "policy": "shuffled", "episodes": {"final_error": left["episodes"]["final_error"][::-1]}}
+    halved = {**left, "policy": "halved", "episodes": {"final_error": [e / 2 for e in left["episodes"]["final_error"]]}}
+    by_policy = {entry["policy"]: entry for entry in compare.error_reduction([left, shuffled, halved])}
+    assert by_policy["zero"]["ratio_median"] == pytest.approx(1.0, abs=1e-9)
+    assert by_policy["zero"]["closer"] == 0.0 and by_policy["zero"]["episodes"] == 3
+    assert by_policy["shuffled"]["ratio_p90"] != pytest.approx(1.0, abs=1e-3)
+    assert by_policy["halved"]["ratio_median"] == pytest.approx(0.5, abs=1e-9)
+    assert by_policy["halved"]["closer"] == 1.0 and by_policy["halved"]["within_a_tenth"] == 0.0
+    with pytest.raises(ValueError, match="suite must be"):
+        compare.suite_tasks("random10")
 
 
 def test_iqm_and_its_bootstrap_interval() -> None:
