@@ -407,13 +407,11 @@ def error_reduction(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     for (policy, suite), members in groups(rows).items():
         if not all("episodes" in m for m in members):
             continue
-        ratios = []
-        for member in members:
-            final = np.asarray(member["episodes"]["final_error"], dtype=np.float64)
-            tasks = suite_tasks(suite)[: final.size]
-            start = np.array([final_error(task.initial_state, task.target) for task in tasks])
-            ratios.append(final / start)
-        ratio = np.concatenate(ratios)
+        start = np.array([final_error(task.initial_state, task.target) for task in suite_tasks(suite)])
+        # A --quick run stores the first episodes of each suite only.
+        ratio = np.concatenate(
+            [np.asarray(m["episodes"]["final_error"]) / start[: len(m["episodes"]["final_error"])] for m in members]
+        )
         out.append(
             {
                 "policy": policy,

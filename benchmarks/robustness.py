@@ -583,6 +583,11 @@ def _row_family(name: str) -> str:
     return match.group(1) if match else name
 
 
+def run_totals(runs: Sequence[dict[str, Any]]) -> tuple[float, float]:
+    """Wall and CPU seconds summed over the runs a results file lists."""
+    return sum(r["wall_s"] for r in runs), sum(r["cpu_s"] for r in runs)
+
+
 def write_all(
     rows: list[dict[str, Any]],
     cats: Sequence[Category],
@@ -630,9 +635,7 @@ def render() -> None:
     tasks = suite(len(saved["tasks"]) - 3)
     if [t.name for t in tasks] != saved["tasks"]:
         raise SystemExit("--render: results/robustness.json was run on another task suite")
-    wall, cpu = (
-        (sum(r["wall_s"] for r in runs), sum(r["cpu_s"] for r in runs)) if runs else (saved["wall_s"], saved["cpu_s"])
-    )
+    wall, cpu = run_totals(runs) if runs else (saved["wall_s"], saved["cpu_s"])
     now = machine_record()
     rendered = {"command": now["command"], "commit": now["git"]["commit"], "date": now["date"]}
     write_all(rows, cats, tasks, wall, cpu, quick, runs, saved.get("executor"), saved["machine"], rendered)
@@ -703,7 +706,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 kept.append({**old, "controllers": left})
         runs = kept + runs
         # The totals of the runs the table lists, not of runs whose rows were all replaced.
-        wall, cpu = sum(r["wall_s"] for r in runs), sum(r["cpu_s"] for r in runs)
+        wall, cpu = run_totals(runs)
     write_all(rows, cats, tasks, wall, cpu, args.quick, runs, ran_on)
     print(f"wrote {RESULTS / 'robustness.md'} ({this_run_wall:.0f} s of measuring)")
     return 0
