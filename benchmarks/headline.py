@@ -29,6 +29,7 @@ COMPARE_COMMAND = "`python baselines/compare.py`"
 AGENT_NAMES = {
     "paper_scheme_printed": "paper's scheme, printed coefficients",
     "ppo": "PPO",
+    "ppo_log": "PPO, log-distance reward",
     "sac": "SAC",
     "td3": "TD3",
     "tqc": "TQC",
