@@ -2,33 +2,37 @@ algo: tqc
 env_id: Underactuated2R-v0
 env_kwargs: {}
 seed: 1
-n_envs: 1
+n_envs: 16
 hyperparams_file: baselines/hyperparams/tqc.yml
 hyperparams:
-  n_timesteps: 100000.0
+  n_envs: 16
+  n_timesteps: 1000000.0
   policy: MlpPolicy
   learning_rate: 0.00073
-  buffer_size: 300000
+  buffer_size: 1000000
   batch_size: 256
   ent_coef: auto
   gamma: 0.995
   tau: 0.02
-  train_freq: 8
-  gradient_steps: 8
+  train_freq: 1
+  gradient_steps: 2
   learning_starts: 10000
   top_quantiles_to_drop_per_net: 2
   use_sde: true
   policy_kwargs: dict(log_std_init=-3, net_arch=[256, 256], n_critics=2)
 budget:
-  env_steps: 100000
-  wall_time_s: 1822.4
+  env_steps: 1000000
+  wall_time_s: 6316.5
+  cpu_time_s: 4615.6
 final_dev_evaluation:
   n: 10.0
   success_rate: 0.0
   convergence_time_median: .nan
   convergence_time_p90: .nan
-  final_error_median: 1.3790847107392246
-  final_error_max: 2.8890603510546917
-  peak_torque_median: 4.760383367538452
-  effort_median: 8.856484998304008
+  final_error_median: 0.5508664827819456
+  final_error_max: 1.3864462116038734
+  peak_torque_median: 2.9040130972862244
+  effort_median: 3.1228271884518524
 command: python baselines/train.py --algo tqc --seed 1 --no-progress
+  --max-wall-time 1200
+git_commit: a729e7494b33cd03074e95dce562d3775c0e0c4a
