@@ -2,33 +2,37 @@ algo: tqc
 env_id: Underactuated2R-v0
 env_kwargs: {}
 seed: 2
-n_envs: 1
+n_envs: 16
 hyperparams_file: baselines/hyperparams/tqc.yml
 hyperparams:
-  n_timesteps: 100000.0
+  n_envs: 16
+  n_timesteps: 1000000.0
   policy: MlpPolicy
   learning_rate: 0.00073
-  buffer_size: 300000
+  buffer_size: 1000000
   batch_size: 256
   ent_coef: auto
   gamma: 0.995
   tau: 0.02
-  train_freq: 8
-  gradient_steps: 8
+  train_freq: 1
+  gradient_steps: 2
   learning_starts: 10000
   top_quantiles_to_drop_per_net: 2
   use_sde: true
   policy_kwargs: dict(log_std_init=-3, net_arch=[256, 256], n_critics=2)
 budget:
-  env_steps: 100000
-  wall_time_s: 3064.7
+  env_steps: 1000000
+  wall_time_s: 4437.7
+  cpu_time_s: 3791.3
 final_dev_evaluation:
   n: 10.0
   success_rate: 0.0
   convergence_time_median: .nan
   convergence_time_p90: .nan
-  final_error_median: 0.8918682742011517
-  final_error_max: 1.7395384793107316
-  peak_torque_median: 4.820138216018677
-  effort_median: 4.912571074072288
+  final_error_median: 0.620120456229897
+  final_error_max: 1.3858637631497803
+  peak_torque_median: 2.881302386522293
+  effort_median: 2.040610774957716
 command: python baselines/train.py --algo tqc --seed 2 --no-progress
+ 
+git_commit: a729e7494b33cd03074e95dce562d3775c0e0c4a
