@@ -49,7 +49,7 @@ import sys
 import time
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 import torch
@@ -393,6 +393,109 @@ def dev_metrics(
     return metrics
 
 
+class GradientSettings(Protocol):
+    """The settings of the gradient stage that ``train`` here and ``loop_steering.train`` share."""
+
+    floor: float
+    torque_margin: float
+    torque_weight: float
+    action_weight: float
+    grad_clip: float
+    refresh_tasks: int
+    min_error_scale: float
+
+
+def refresh_pool(
+    model: PPO,
+    cycle: TorchCycle,
+    pool: tuple[torch.Tensor, torch.Tensor],
+    task_seed: int,
+    hp: GradientSettings,
+    substeps: int,
+    generator: torch.Generator,
+) -> tuple[tuple[torch.Tensor, torch.Tensor], int]:
+    """Swap a random part of the state pool for the cycle starts the policy reaches from fresh tasks.
+
+    Returns the new pool, of the same size, and the number of cycles that were simulated.
+    """
+    x0, t0 = tasks_tensor(hp.refresh_tasks, task_seed, hp.min_error_scale)
+    visited = episode(model, cycle, x0, t0, substeps)
+    new_x = visited["starts"].reshape(-1, 4)
+    new_target = t0[:, None].expand(-1, visited["starts"].shape[1], -1).reshape(-1, 2)
+    pool_x, pool_target = pool
+    keep = torch.randperm(pool_x.shape[0], generator=generator)[: pool_x.shape[0] - new_x.shape[0]]
+    return (torch.cat([pool_x[keep], new_x]), torch.cat([pool_target[keep], new_target])), new_x.shape[0]
+
+
+def cycle_loss(
+    cycle: TorchCycle,
+    x: torch.Tensor,
+    target: torch.Tensor,
+    action: torch.Tensor,
+    hp: GradientSettings,
+    substeps: int,
+) -> torch.Tensor:
+    """The differentiable objective of one cycle: the log-distance at its end plus the torque and box penalties."""
+    end, torques, _ = cycle.run(x, target, action, substeps)
+    torque_excess = torch.relu(torques.abs() / cycle.torque_limit - hp.torque_margin)
+    action_excess = torch.relu(action.abs() - 1.0)
+    return (
+        torch.log(cycle.distance(end, target) + hp.floor).mean()
+        + hp.torque_weight * (torque_excess**2).mean(dim=1).mean()
+        + hp.action_weight * (action_excess**2).sum(dim=1).mean()
+    )
+
+
+def gradient_step(
+    loss: torch.Tensor, optimizer: torch.optim.Optimizer, parameters: list[torch.nn.Parameter], grad_clip: float
+) -> float:
+    """One clipped Adam step on ``loss``, skipped where the loss is not finite; returns the loss."""
+    optimizer.zero_grad()
+    if torch.isfinite(loss):
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(parameters, grad_clip)
+        optimizer.step()
+    return float(loss.detach())
+
+
+def save_checkpoint(
+    path: Path,
+    model: PPO,
+    optimizer: torch.optim.Optimizer,
+    pool: tuple[torch.Tensor, torch.Tensor],
+    state: dict[str, Any],
+    generator: torch.Generator,
+) -> None:
+    """Everything a gradient stage needs to resume where it stopped."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    torch.save({"policy": model.policy.state_dict(), "optimizer": optimizer.state_dict(), "pool_x": pool[0],
+                "pool_target": pool[1], "state": state, "generator": generator.get_state()}, path)  # fmt: skip
+
+
+def load_checkpoint(
+    path: Path, model: PPO, optimizer: torch.optim.Optimizer, generator: torch.Generator
+) -> tuple[tuple[torch.Tensor, torch.Tensor], dict[str, Any]]:
+    """Restore what ``save_checkpoint`` saved into ``model``, ``optimizer`` and ``generator``; returns the pool and state."""
+    saved = torch.load(path, weights_only=False)
+    model.policy.load_state_dict(saved["policy"])
+    optimizer.load_state_dict(saved["optimizer"])
+    generator.set_state(saved["generator"])
+    return (saved["pool_x"], saved["pool_target"]), saved["state"]
+
+
+def log_row(row: dict[str, Any]) -> None:
+    print(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in row.items()), flush=True)
+
+
+def write_curve(path: Path, rows: list[dict[str, Any]]) -> None:
+    """The learning curve as CSV; its columns are the last row's, then any that only earlier rows have."""
+    fields = list(dict.fromkeys([key for row in [rows[-1], *rows] for key in row]))
+    with path.open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=fields)
+        writer.writeheader()
+        writer.writerows(rows)
+
+
 def _hyperparameter_record(hp: Hyperparameters) -> dict[str, Any]:
     return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(hp).items()}
 
@@ -423,14 +526,10 @@ def train(seed: int, output: Path, hp: Hyperparameters, command: str) -> dict[st
     )
     checkpoint_path = output / "checkpoint.pt"
     state: dict[str, Any] = {"iteration": 0, "curve": [], "wall": 0.0, "cpu": 0.0, "cycles": 0, "refresh": 0}
-    pool_x, pool_target = tasks_tensor(hp.pool, TASK_SEED_BASE + 100 * seed, hp.min_error_scale)
+    pool = tasks_tensor(hp.pool, TASK_SEED_BASE + 100 * seed, hp.min_error_scale)
     generator = torch.Generator().manual_seed(seed)
     if checkpoint_path.is_file():
-        saved = torch.load(checkpoint_path, weights_only=False)
-        model.policy.load_state_dict(saved["policy"])
-        optimizer.load_state_dict(saved["optimizer"])
-        pool_x, pool_target, state = saved["pool_x"], saved["pool_target"], saved["state"]
-        generator.set_state(saved["generator"])
+        pool, state = load_checkpoint(checkpoint_path, model, optimizer, generator)
         print(f"resumed at iteration {state['iteration']}", flush=True)
     wall0, cpu0 = time.perf_counter() - state["wall"], time.process_time() - state["cpu"]
     children = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -457,7 +556,7 @@ def train(seed: int, output: Path, hp: Hyperparameters, command: str) -> dict[st
         row = {"iteration": state["iteration"], "env_steps": state["cycles"] * cycle.n, "train_loss": loss,
                **dev_metrics(model, cycle, dev), "wall_time_s": round(wall, 1), "cpu_time_s": round(cpu, 1)}  # fmt: skip
         state["curve"].append(row)
-        print(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in row.items()), flush=True)
+        log_row(row)
 
     total = hp.bc_iterations + hp.iterations
     losses: list[float] = []
@@ -467,14 +566,8 @@ def train(seed: int, output: Path, hp: Hyperparameters, command: str) -> dict[st
         if apg > 0 and apg % hp.refresh_every == 0:
             state["refresh"] += 1
             task_seed = TASK_SEED_BASE + 100 * seed + state["refresh"] % 100
-            x0, t0 = tasks_tensor(hp.refresh_tasks, task_seed, hp.min_error_scale)
-            visited = episode(model, cycle, x0, t0, hp.train_substeps)
-            new_x = visited["starts"].reshape(-1, 4)
-            new_t = t0[:, None].expand(-1, visited["starts"].shape[1], -1).reshape(-1, 2)
-            state["cycles"] += new_x.shape[0]
-            keep = hp.pool - new_x.shape[0]
-            order = torch.randperm(pool_x.shape[0], generator=generator)[:keep]
-            pool_x, pool_target = torch.cat([pool_x[order], new_x]), torch.cat([pool_target[order], new_t])
+            pool, simulated = refresh_pool(model, cycle, pool, task_seed, hp, hp.train_substeps, generator)
+            state["cycles"] += simulated
         phase_length = hp.bc_iterations if apg < 0 else hp.iterations
         fraction = (it if apg < 0 else apg) / max(1, phase_length - 1)
         lr = hp.learning_rate * (hp.final_learning_rate / hp.learning_rate) ** fraction
@@ -488,43 +581,23 @@ def train(seed: int, output: Path, hp: Hyperparameters, command: str) -> dict[st
         if apg < 0:
             loss = imitation
         else:
-            index = torch.randint(0, pool_x.shape[0], (hp.batch,), generator=generator)
-            x, target = pool_x[index], pool_target[index]
+            index = torch.randint(0, pool[0].shape[0], (hp.batch,), generator=generator)
+            x, target = pool[0][index], pool[1][index]
             action = deterministic_action(model, cycle.observation(x, target))
-            end, torques, _ = cycle.run(x, target, action, hp.train_substeps)
-            distance = cycle.distance(end, target)
-            torque_excess = torch.relu(torques.abs() / cycle.torque_limit - hp.torque_margin)
-            action_excess = torch.relu(action.abs() - 1.0)
             anchor = hp.anchor_weight * max(0.0, 1.0 - apg / max(1, hp.anchor_iterations))
-            loss = (
-                torch.log(distance + hp.floor).mean()
-                + hp.torque_weight * (torque_excess**2).mean(dim=1).mean()
-                + hp.action_weight * (action_excess**2).sum(dim=1).mean()
-                + anchor * imitation
-            )
+            loss = cycle_loss(cycle, x, target, action, hp, hp.train_substeps) + anchor * imitation
             state["cycles"] += hp.batch
-        optimizer.zero_grad()
-        if torch.isfinite(loss):
-            loss.backward()
-            torch.nn.utils.clip_grad_norm_(parameters, hp.grad_clip)
-            optimizer.step()
-        losses.append(float(loss.detach()))
+        losses.append(gradient_step(loss, optimizer, parameters, hp.grad_clip))
         state["iteration"] = it + 1
         if state["iteration"] % hp.evaluate_every == 0 or state["iteration"] == total:
             record(float(np.mean(losses[-hp.evaluate_every :])))
         if state["iteration"] % hp.checkpoint_every == 0:
             state["wall"], state["cpu"] = clock()
-            output.mkdir(parents=True, exist_ok=True)
-            torch.save({"policy": model.policy.state_dict(), "optimizer": optimizer.state_dict(), "pool_x": pool_x,
-                        "pool_target": pool_target, "state": state, "generator": generator.get_state()},
-                       checkpoint_path)  # fmt: skip
+            save_checkpoint(checkpoint_path, model, optimizer, pool, state, generator)
     wall, cpu = clock()
     output.mkdir(parents=True, exist_ok=True)
     model.save(output / "model.zip")
-    with (output / "evaluations.csv").open("w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=list(state["curve"][0]))
-        writer.writeheader()
-        writer.writerows(state["curve"])
+    write_curve(output / "evaluations.csv", state["curve"])
     config = {
         "algo": "ppo",
         "level": "cycle",

@@ -507,13 +507,9 @@ def train(seed: int, output: Path, hp: Hyperparameters, command: str, workers: i
         {"params": local_parameters, "ratio": hp.local_learning_rate_ratio},
     ], lr=hp.learning_rate)  # fmt: skip
     generator = torch.Generator().manual_seed(seed)
-    pool_x, pool_target = cg.tasks_tensor(hp.pool, cg.TASK_SEED_BASE + 100 * seed, hp.min_error_scale)
+    pool = cg.tasks_tensor(hp.pool, cg.TASK_SEED_BASE + 100 * seed, hp.min_error_scale)
     if checkpoint_path.is_file():
-        saved = torch.load(checkpoint_path, weights_only=False)
-        model.policy.load_state_dict(saved["policy"])
-        optimizer.load_state_dict(saved["optimizer"])
-        pool_x, pool_target, state = saved["pool_x"], saved["pool_target"], saved["state"]
-        generator.set_state(saved["generator"])
+        pool, state = cg.load_checkpoint(checkpoint_path, model, optimizer, generator)
         wall0, cpu0 = time.perf_counter() - state["wall"], _cpu_seconds() - state["cpu"]
         print(f"seed {seed}: resumed at iteration {state['iteration']}", flush=True)
     elif extend_from is not None:
@@ -564,7 +560,7 @@ def train(seed: int, output: Path, hp: Hyperparameters, command: str, workers: i
         row = {"iteration": state["iteration"], "env_steps": state["cycles"] * cycle.n, "train_loss": loss,
                **cg.dev_metrics(model, cycle, dev, hp.check_substeps), "wall_time_s": round(wall, 1), "cpu_time_s": round(cpu, 1)}  # fmt: skip
         state["curve"].append(row)
-        print(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in row.items()), flush=True)
+        cg.log_row(row)
 
     if not state["curve"] or extend_from is not None:
         record(math.nan)
@@ -574,48 +570,27 @@ def train(seed: int, output: Path, hp: Hyperparameters, command: str, workers: i
         if it > 0 and it % hp.refresh_every == 0:
             state["refresh"] += 1
             task_seed = cg.TASK_SEED_BASE + 100 * seed + state["refresh"] % 100
-            x0, t0 = cg.tasks_tensor(hp.refresh_tasks, task_seed, hp.min_error_scale)
-            visited = cg.episode(model, cycle, x0, t0, 1)
-            new_x = visited["starts"].reshape(-1, 4)
-            new_t = t0[:, None].expand(-1, visited["starts"].shape[1], -1).reshape(-1, 2)
-            state["cycles"] += new_x.shape[0]
-            order = torch.randperm(pool_x.shape[0], generator=generator)[: hp.pool - new_x.shape[0]]
-            pool_x, pool_target = torch.cat([pool_x[order], new_x]), torch.cat([pool_target[order], new_t])
+            pool, simulated = cg.refresh_pool(model, cycle, pool, task_seed, hp, 1, generator)
+            state["cycles"] += simulated
         lr = hp.learning_rate * (hp.final_learning_rate / hp.learning_rate) ** (it / max(1, hp.iterations - 1))
         for group in optimizer.param_groups:
             group["lr"] = lr * group["ratio"]
-        index = torch.randint(0, pool_x.shape[0], (hp.batch,), generator=generator)
-        x, target = pool_x[index], pool_target[index]
+        index = torch.randint(0, pool[0].shape[0], (hp.batch,), generator=generator)
+        x, target = pool[0][index], pool[1][index]
         action = cg.deterministic_action(model, cycle.observation(x, target))
-        end, torques, _ = cycle.run(x, target, action, 1)
-        loss = (
-            torch.log(cycle.distance(end, target) + hp.floor).mean()
-            + hp.torque_weight * (torch.relu(torques.abs() / cycle.torque_limit - hp.torque_margin) ** 2).mean()
-            + hp.action_weight * (torch.relu(action.abs() - 1.0) ** 2).sum(dim=1).mean()
-        )
+        loss = cg.cycle_loss(cycle, x, target, action, hp, 1)
         state["cycles"] += hp.batch
-        optimizer.zero_grad()
-        if torch.isfinite(loss):
-            loss.backward()
-            torch.nn.utils.clip_grad_norm_(parameters, hp.grad_clip)
-            optimizer.step()
-        losses.append(float(loss.detach()))
+        losses.append(cg.gradient_step(loss, optimizer, parameters, hp.grad_clip))
         state["iteration"] = it + 1
         if state["iteration"] % hp.evaluate_every == 0 or state["iteration"] == hp.iterations:
             record(float(np.mean(losses[-hp.evaluate_every :])))
         if state["iteration"] % hp.checkpoint_every == 0:
             state["wall"], state["cpu"] = clock()
-            output.mkdir(parents=True, exist_ok=True)
-            torch.save({"policy": model.policy.state_dict(), "optimizer": optimizer.state_dict(), "pool_x": pool_x,
-                        "pool_target": pool_target, "state": state, "generator": generator.get_state()},
-                       checkpoint_path)  # fmt: skip
+            cg.save_checkpoint(checkpoint_path, model, optimizer, pool, state, generator)
     wall, cpu = clock()
     output.mkdir(parents=True, exist_ok=True)
     model.save(output / "model.zip")
-    with (output / "evaluations.csv").open("w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=list(state["curve"][-1]))
-        writer.writeheader()
-        writer.writerows(state["curve"])
+    cg.write_curve(output / "evaluations.csv", state["curve"])
     config = {
         "algo": "ppo",
         "level": "cycle",
