@@ -400,7 +400,6 @@ class GradientSettings(Protocol):
     torque_margin: float
     torque_weight: float
     action_weight: float
-    grad_clip: float
     refresh_tasks: int
     min_error_scale: float
 
