@@ -61,7 +61,7 @@ import hashlib
 import math
 import os
 import time
-from collections.abc import Generator
+from collections.abc import Callable, Generator
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
@@ -891,6 +891,44 @@ class CyclePlanner:
             return (yield from self._solve_time(model, x0, goal, previous, work, minimax_iterations, growth))
         return (yield from self._solve_effort(model, x0, goal, previous, work, growth))
 
+    def _search(
+        self,
+        model: ArmParameters,
+        x0: FloatArray,
+        goal: FloatArray,
+        previous: FloatArray | None,
+        work: PlanningWork,
+        growth: int,
+        finish: Callable[[FloatArray, FloatArray, FloatArray, FloatArray], Generator[None, None, CyclePlan]],
+    ) -> Generator[None, None, CyclePlan]:
+        """Converge from the informed starts, then from random ones; the first set that ``finish`` turns into a plan wins.
+
+        The informed starts are the previous plan and the library's candidates. ``finish``
+        receives the exact solutions found at the default period (coefficients, residual
+        norms, states, torques) and returns the objective's plan, with the iterations it ran.
+        """
+        cfg = self.config
+        total_candidates, total_iterations = 0, 0
+        for starts in (self._starts(x0, goal, previous, model.H), self._random(cfg.n_random)):
+            if starts.shape[0] == 0:
+                continue
+            total_candidates += starts.shape[0]
+            a, norm, states, torques, its = yield from self._converge(
+                model, x0, goal, starts, self.period, work, growth
+            )
+            total_iterations += its
+            if a.shape[0] == 0:
+                continue
+            plan = yield from finish(a, norm, states, torques)
+            total_iterations += plan.iterations
+            plan.iterations, plan.candidates = total_iterations, total_candidates
+            if plan.success:
+                return plan
+        return CyclePlan(
+            False, "no solution inside the torque limit", np.full(cfg.n_basis, np.nan), self.period, goal,
+            iterations=total_iterations, candidates=total_candidates,
+        )  # fmt: skip
+
     def _solve_time(
         self,
         model: ArmParameters,
@@ -912,35 +950,27 @@ class CyclePlanner:
         cfg = self.config
         limit = cfg.time_torque_margin * self.torque_limit
         reference = self.period
-        total_candidates, total_iterations = 0, 0
-        for starts in (self._starts(x0, goal, previous, model.H), self._random(cfg.n_random)):
-            if starts.shape[0] == 0:
-                continue
-            total_candidates += starts.shape[0]
-            a, _, states, torques, its = yield from self._converge(model, x0, goal, starts, reference, work, growth)
-            total_iterations += its
-            if a.shape[0] == 0:
-                continue
-            exact = ShootingProblem(model, self.dt, cfg.substeps, cfg.n_basis, reference)
+        exact = ShootingProblem(model, self.dt, cfg.substeps, cfg.n_basis, reference)
+
+        def finish(
+            a: FloatArray, norm: FloatArray, states: FloatArray, torques: FloatArray
+        ) -> Generator[None, None, CyclePlan]:
             best: tuple[float, FloatArray] | None = None
+            iterations = 0
             for i in np.argsort(normalised_peak(torques, reference))[: cfg.minimax_candidates]:
                 a_i, tau_i, its = yield from self._minimax_steps(
                     exact, x0, goal, a[i], states[i], torques[i], work, minimax_iterations
                 )
-                total_iterations += its
+                iterations += its
                 peak = float(normalised_peak(tau_i[None], reference)[0])
                 if best is None or peak < best[0]:
                     best = (peak, a_i)
             assert best is not None
             plan = yield from self._at_shortest_period(model, x0, goal, best[1], best[0], limit, work)
-            total_iterations += plan.iterations
-            plan.iterations, plan.candidates = total_iterations, total_candidates
-            if plan.success:
-                return plan
-        return CyclePlan(
-            False, "no solution inside the torque limit", np.full(cfg.n_basis, np.nan), self.period, goal,
-            iterations=total_iterations, candidates=total_candidates,
-        )  # fmt: skip
+            plan.iterations += iterations
+            return plan
+
+        return (yield from self._search(model, x0, goal, previous, work, growth, finish))
 
     def period_for(self, peak: float, limit: float) -> float:
         """The shortest period, in whole control steps within the floor and the ceiling, for a plan of this normalised peak."""
@@ -1084,49 +1114,45 @@ class CyclePlanner:
         work: PlanningWork,
         growth: int = 1,
     ) -> Generator[None, None, CyclePlan]:
+        """The least-effort solution inside the torque margin, at the default period or stretched until one fits."""
         cfg = self.config
         limit = cfg.torque_margin * self.torque_limit
         period = self.period
-        total_candidates, total_iterations = 0, 0
-        for starts in (self._starts(x0, goal, previous, model.H), self._random(cfg.n_random)):
-            if starts.shape[0] == 0:
-                continue
-            total_candidates += starts.shape[0]
-            a, norm, states, torques, its = yield from self._converge(model, x0, goal, starts, period, work, growth)
-            total_iterations += its
-            if a.shape[0] == 0:
-                continue
+
+        def finish(
+            a: FloatArray, norm: FloatArray, states: FloatArray, torques: FloatArray
+        ) -> Generator[None, None, CyclePlan]:
             peak = np.max(np.abs(torques), axis=1)
             effort = np.sum(torques**2, axis=1)
             feasible = peak <= limit
             if np.any(feasible):
                 i = int(np.flatnonzero(feasible)[np.argmin(effort[feasible])])
-                return CyclePlan(
-                    True, "solved", a[i], period, goal, states[i], torques[i], float(norm[i]),
-                    total_iterations, total_candidates,
-                )  # fmt: skip
+                return CyclePlan(True, "solved", a[i], period, goal, states[i], torques[i], float(norm[i]))
             # Torques scale as 1/T^2 (exactly from rest): stretch the period and re-converge.
             best = a[int(np.argmin(peak))][None]
             stretched = self._round_period(period * math.sqrt(float(np.min(peak)) / limit))
+            iterations = 0
             for _ in range(3):
                 if stretched > cfg.max_period_factor * self.period + 1e-9:
                     break
                 a2, n2, st, tq, its = yield from self._converge(model, x0, goal, best, stretched, work)
-                total_iterations += its
+                iterations += its
                 if a2.shape[0] == 0:
                     break
                 pk = float(np.max(np.abs(tq[0])))
                 if pk <= limit:
                     return CyclePlan(
                         True, f"solved with period stretched to {stretched:.2f} s", a2[0], stretched, goal,
-                        st[0], tq[0], float(n2[0]), total_iterations, total_candidates,
+                        st[0], tq[0], float(n2[0]), iterations,
                     )  # fmt: skip
                 best = a2[:1]
                 stretched = self._round_period(stretched * math.sqrt(pk / limit) * 1.01)
-        return CyclePlan(
-            False, "no solution inside the torque limit", np.full(cfg.n_basis, np.nan), period, goal,
-            iterations=total_iterations, candidates=total_candidates,
-        )  # fmt: skip
+            return CyclePlan(
+                False, "no solution inside the torque limit", np.full(cfg.n_basis, np.nan), period, goal,
+                iterations=iterations,
+            )  # fmt: skip
+
+        return (yield from self._search(model, x0, goal, previous, work, growth, finish))
 
 
 def _least_peak_step(
