@@ -71,6 +71,8 @@ TOLERANCES: tuple[tuple[float, float], ...] = ((0.35, 1.0), (0.1, 0.2), (0.05, 0
 IQM_SUCCESS_TOLERANCES = (0.1, 0.01)
 #: Fewer training seeds than this and a row is flagged.
 MIN_SEEDS = 5
+#: Seeds whose env steps differ by at most this fraction were trained at one budget (whole rollouts apart).
+SAME_BUDGET_SPREAD = 1e-3
 BOOTSTRAP_REPS = 2000
 #: Resamples of a ``--quick`` smoke run, whose one-episode suites have degenerate intervals anyway.
 QUICK_BOOTSTRAP_REPS = 200
@@ -280,7 +282,10 @@ def budget_text(members: list[dict[str, Any]]) -> str:
     def partial(values: list[float]) -> str:
         return "" if len(values) == len(members) else f" ({len(values)} of {len(members)} seeds)"
 
-    if len(set(steps)) > 1:
+    if steps and len(set(steps)) > 1 and max(steps) <= (1 + SAME_BUDGET_SPREAD) * min(steps):
+        # One budget: a run stops at the first whole rollout past it, and a resumed run's rollouts fall elsewhere.
+        parts = [f"{int(min(steps)):,}-{int(max(steps)):,} steps{partial(steps)}"]
+    elif len(set(steps)) > 1:
         # Seeds trained at different budgets: say each, a mean would describe none of them.
         counts = {value: steps.count(value) for value in sorted(set(steps), reverse=True)}
         mixed = ", ".join(f"{int(value):,} ({n} seed{'s' if n > 1 else ''})" for value, n in counts.items())

@@ -311,6 +311,11 @@ def test_the_budget_column_names_each_budget_of_a_mixed_row() -> None:
     text = compare.budget_text(mixed)
     assert text.startswith("mixed budgets: 1,000,000 (2 seeds), 100,000 (1 seed) steps")
     assert "700,000" not in text  # no mean that describes no seed
+    # Stopping at whole rollouts puts the seeds of one budget a rollout apart: still one budget, as a range.
+    rollouts = [{**same[0], "env_steps": 20_004_928}, {**same[0], "env_steps": 20_003_456}]
+    assert compare.budget_text(rollouts).startswith("20,003,456-20,004,928 steps, ")
+    apart = [{**same[0], "env_steps": 1_000_000}, {**same[0], "env_steps": 1_002_000}]
+    assert compare.budget_text(apart).startswith("mixed budgets: 1,002,000 (1 seed), 1,000,000 (1 seed) steps")
 
 
 def test_the_lockstep_learning_curve_scores_episodes_as_the_harness_does() -> None:
