@@ -1,7 +1,7 @@
 # rl-baselines3-zoo format: SAC with HerReplayBuffer on the goal-conditioned (Dict) env, sparse reward
 # (0 inside the tolerance, -1 outside) and a tolerance curriculum from 0.35 rad / 1 rad/s down to 0.01 rad / 0.05 rad/s.
 # Train with: python -m rl_zoo3.train --algo sac --env Underactuated2RGoal-v0 --gym-packages underactuated2r --conf-file baselines/hyperparams/her.yml
-# Budget: 1e6 env steps on 8 envs, 1 gradient step per 8 env steps (about 35 CPU-minutes here).
+# Budget: 1e6 env steps on 8 envs, 1 gradient step per 8 env steps. Each run records its wall and CPU time in its config.yml (budget).
 Underactuated2RGoal-v0:
   n_envs: 8
   n_timesteps: !!float 1e6

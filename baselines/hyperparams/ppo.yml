@@ -1,5 +1,5 @@
 # rl-baselines3-zoo format, keyed by env id. PPO on the native vector env (64 arms), large batches.
-# Budget: 2e7 env steps (about 40 CPU-minutes here, one torch thread).
+# Budget: 2e7 env steps, one torch thread. Each run records its wall and CPU time in its config.yml (budget).
 Underactuated2R-v0:
   n_envs: 64
   n_timesteps: !!float 2e7

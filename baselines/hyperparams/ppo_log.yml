@@ -1,5 +1,5 @@
 # rl-baselines3-zoo format. PPO as in ppo.yml with the shaped reward reward_type="log" (precision near the target).
-# Budget: 2e7 env steps (about 25 CPU-minutes here).
+# Budget: 2e7 env steps. Each run records its wall and CPU time in its config.yml (budget).
 Underactuated2R-v0:
   env_kwargs: {reward_type: log}
   n_envs: 64

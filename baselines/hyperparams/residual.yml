@@ -1,6 +1,6 @@
 # rl-baselines3-zoo format. Residual RL: SAC learns a correction (scaled by 0.2) to SteeringExpert's action.
 # Trained through baselines/train.py --algo residual (the env is wrapped in ResidualExpertWrapper).
-# Budget: 5e4 env steps (about 15-25 CPU-minutes here: the expert plans inside every env step).
+# Budget: 5e4 env steps; the expert plans inside every env step, so this is the costliest row per step. Each run records its wall and CPU time in its config.yml (budget).
 Underactuated2R-v0:
   n_timesteps: !!float 5e4
   policy: 'MlpPolicy'

@@ -1,5 +1,5 @@
 # rl-baselines3-zoo format, keyed by env id. SAC on the native vector env (16 arms), 2 gradient steps per 16 env steps.
-# Budget: 1e6 env steps (about 25 CPU-minutes here).
+# Budget: 1e6 env steps. Each run records its wall and CPU time in its config.yml (budget).
 Underactuated2R-v0:
   n_envs: 16
   n_timesteps: !!float 1e6

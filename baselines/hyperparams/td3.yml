@@ -1,4 +1,4 @@
-# rl-baselines3-zoo format, keyed by env id. Budget: 1e5 env steps (about 11-15 CPU-minutes here).
+# rl-baselines3-zoo format, keyed by env id. Budget: 1e5 env steps. Each run records its wall and CPU time in its config.yml (budget).
 Underactuated2R-v0:
   n_timesteps: !!float 1e5
   policy: 'MlpPolicy'
