@@ -45,3 +45,17 @@ def test_a_committed_agent_loads_and_acts_on_the_standard_env(folder: Path) -> N
     if agent.env_id == underactuated2r.ENV_ID:  # the shared harness takes the folder itself
         result = evaluate_policy(str(folder), paper_cases()[:1], max_steps=50)
         assert len(result.records) == 1 and np.isfinite(result.records[0].metrics.final_error)
+
+
+TRAINED_FOLDERS = [p for p in FOLDERS if "hyperparams_file" in (p / "config.yml").read_text()]
+
+
+@pytest.mark.parametrize("folder", TRAINED_FOLDERS, ids=[f"{p.parent.name}/{p.name}" for p in TRAINED_FOLDERS])
+def test_a_trained_agent_records_the_hyperparameters_its_file_holds_now(folder: Path) -> None:
+    """The command in ``config.yml`` retrains the agent: its hyperparameter file has not moved on since."""
+    import yaml
+
+    config = yaml.safe_load((folder / "config.yml").read_text())
+    current = yaml.safe_load((ROOT / config["hyperparams_file"]).read_text())[config["env_id"]]
+    assert config["hyperparams"] == current
+    assert config["budget"]["env_steps"] >= current["n_timesteps"]
