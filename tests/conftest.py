@@ -31,3 +31,14 @@ def latency_benchmark() -> ModuleType:
     finally:
         sys.path.remove(str(BENCHMARKS))
     return module
+
+
+@pytest.fixture(scope="session")
+def tuning_benchmark() -> ModuleType:
+    """``benchmarks/tuning.py`` as a module."""
+    sys.path.insert(0, str(BENCHMARKS))  # the script imports its sibling ``common``
+    try:
+        import tuning as module
+    finally:
+        sys.path.remove(str(BENCHMARKS))
+    return module
