@@ -1,6 +1,6 @@
 """Hyperparameter search of one torque-level row through rl_zoo3's Optuna, on development seeds only.
 
-    python benchmarks/tuning.py                                   # SAC: 10 trials of 1e5 env steps
+    python benchmarks/tuning.py                                   # SAC: 30 trials of 1e5 env steps
     python benchmarks/tuning.py --algo tqc --n-trials 25 --storage postgresql://USER:PASSWORD@HOST/optuna
 
 The search is ``python -m rl_zoo3.train -optimize`` on ``baselines/hyperparams/<algo>.yml``:
@@ -214,7 +214,7 @@ def markdown(args: argparse.Namespace, rows: list[dict[str, Any]], changed: list
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--algo", choices=SEARCHABLE, default="sac")
-    parser.add_argument("--n-trials", type=int, default=10, help="trials in the study, the committed point included")
+    parser.add_argument("--n-trials", type=int, default=30, help="trials in the study, the committed point included")
     parser.add_argument("--n-timesteps", type=float, default=1e5, help="env steps per trial")
     parser.add_argument("--n-evaluations", type=int, default=4)
     parser.add_argument("--eval-episodes", type=int, default=10)
@@ -248,10 +248,15 @@ def main(argv: list[str] | None = None) -> None:
     complete = [t for t in trials if t.state == optuna.trial.TrialState.COMPLETE]
     committed = [t for t in trials if t.user_attrs.get(COMMITTED_ATTRIBUTE)]
     best = max(complete, key=lambda t: t.value) if complete else None
-    scores: dict[str, Any] = {}
+    labels: dict[int, list[str]] = {}
     for label, trial in (("committed file*", committed[0] if committed else None), ("best", best)):
         if trial is not None:
-            scores[f"{label} (trial {trial.number})"] = development_score(args.algo, trial, args.workdir)
+            labels.setdefault(trial.number, []).append(label)
+    by_number = {t.number: t for t in trials}
+    scores: dict[str, Any] = {
+        f"{' and '.join(names)} (trial {number})": development_score(args.algo, by_number[number], args.workdir)
+        for number, names in labels.items()
+    }
     data = {
         "algo": args.algo,
         "study_name": args.study_name,
