@@ -108,6 +108,7 @@ COLUMNS = (
     "passive_turns_median",
     *(key for pos, _ in TOLERANCES for key in (success_key(pos), convergence_key(pos))),
     "env_steps",
+    "cycle_env_steps",
     "wall_time_s",
     "cpu_time_s",
     "scored_at",
@@ -177,9 +178,13 @@ def reference_policies() -> list[tuple[str, Callable[[Any], Any] | Any, str]]:
     return policies
 
 
+#: The ``config.yml`` budget entries a row carries: torque-level env steps, cycle-env steps, wall and CPU time.
+BUDGET_KEYS = ("env_steps", "cycle_env_steps", "wall_time_s", "cpu_time_s")
+
+
 def budget_fields(budget: dict[str, Any]) -> dict[str, Any]:
-    """Env steps, wall and CPU time of a ``config.yml`` budget; ``""`` where it records none."""
-    return {key: "" if budget.get(key) is None else budget[key] for key in ("env_steps", "wall_time_s", "cpu_time_s")}
+    """Env steps (torque-level or cycle-level), wall and CPU time of a ``config.yml`` budget; ``""`` where it records none."""
+    return {key: "" if budget.get(key) is None else budget[key] for key in BUDGET_KEYS}
 
 
 def score(
@@ -275,8 +280,8 @@ def recorded(members: list[dict[str, Any]], key: str) -> list[float]:
 
 def budget_text(members: list[dict[str, Any]]) -> str:
     """Mean env steps, wall time and CPU time over the seeds; says which are not recorded, and each budget where they differ."""
-    steps, walls, cpus = (recorded(members, k) for k in ("env_steps", "wall_time_s", "cpu_time_s"))
-    if not (steps or walls or cpus):
+    steps, cycles, walls, cpus = (recorded(members, k) for k in BUDGET_KEYS)
+    if not (steps or cycles or walls or cpus):
         return "—"
 
     def partial(values: list[float]) -> str:
@@ -290,8 +295,14 @@ def budget_text(members: list[dict[str, Any]]) -> str:
         counts = {value: steps.count(value) for value in sorted(set(steps), reverse=True)}
         mixed = ", ".join(f"{int(value):,} ({n} seed{'s' if n > 1 else ''})" for value, n in counts.items())
         parts = [f"mixed budgets: {mixed} steps{partial(steps)}"]
+    elif steps:
+        parts = [f"{int(np.mean(steps)):,} steps{partial(steps)}"]
+    elif cycles:
+        # Imitation on the cycle env counts the cycles its data collection ran; episodes end at the tolerance.
+        span = f"{int(min(cycles)):,}" if min(cycles) == max(cycles) else f"{int(min(cycles)):,}-{int(max(cycles)):,}"
+        parts = [f"{span} cycle-env steps{partial(cycles)}"]
     else:
-        parts = [f"{int(np.mean(steps)):,} steps{partial(steps)}" if steps else "env steps not recorded"]
+        parts = ["env steps not recorded"]
     parts.append(f"{np.mean(walls) / 60:.1f} min wall{partial(walls)}" if walls else "wall time not recorded")
     parts.append(f"{np.mean(cpus) / 60:.1f} min CPU{partial(cpus)}" if cpus else "CPU time not recorded")
     return ", ".join(parts)
@@ -317,7 +328,7 @@ def aggregate(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
             "passive_turns_median",
         ):
             agg[key] = float(np.mean([float(m[key]) for m in members]))
-        for key in ("env_steps", "wall_time_s", "cpu_time_s"):
+        for key in BUDGET_KEYS:
             values = recorded(members, key)
             agg[key] = float(np.mean(values)) if values else ""
         agg["budget"] = budget_text(members)

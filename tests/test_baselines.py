@@ -316,6 +316,10 @@ def test_the_budget_column_names_each_budget_of_a_mixed_row() -> None:
     assert compare.budget_text(rollouts).startswith("20,003,456-20,004,928 steps, ")
     apart = [{**same[0], "env_steps": 1_000_000}, {**same[0], "env_steps": 1_002_000}]
     assert compare.budget_text(apart).startswith("mixed budgets: 1,002,000 (1 seed), 1,000,000 (1 seed) steps")
+    # Cycle-level imitation records the cycles its data collection ran, not torque-level steps.
+    imitation = [{"cycle_env_steps": 1230, "wall_time_s": 60.0}, {"cycle_env_steps": 1224, "wall_time_s": 60.0}]
+    assert compare.budget_text(imitation).startswith("1,224-1,230 cycle-env steps, 1.0 min wall, ")
+    assert compare.budget_text([{"wall_time_s": 60.0}]).startswith("env steps not recorded")
 
 
 def test_the_lockstep_learning_curve_scores_episodes_as_the_harness_does() -> None:
