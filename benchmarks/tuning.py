@@ -24,8 +24,11 @@ tolerance of ``baselines/compare.py`` and the median final error, from the best
 checkpoint rl_zoo3 kept for each trial.
 
 The study lives in ``--storage`` (default: an SQLite file in ``--workdir``). Rerunning the
-same command resumes it: only the missing trials run. Several machines join one study by
-running the command with one shared database URL.
+same command resumes it: only the missing trials run. Several processes or machines join
+one study by running the command with one shared database URL; rl_zoo3 counts the trials
+running elsewhere, so the study ends at ``--n-trials`` in all. A trial whose process was
+killed stays "running" in the database and counts; ``--fail-running`` marks such trials
+failed first (only when no other worker is running), and their trials are run again.
 
 Writes ``benchmarks/results/tuning_<algo>.md`` and ``tuning_<algo>.json``.
 """
@@ -112,18 +115,31 @@ def finished(study: optuna.Study) -> list[optuna.trial.FrozenTrial]:
 
 
 def enqueue_committed_point(study: optuna.Study, point: dict[str, Any]) -> None:
-    """Queue the committed file's point unless a finished or waiting trial already holds it."""
-    keep = (optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.PRUNED, optuna.trial.TrialState.WAITING)
+    """Queue the committed file's point unless a finished, waiting or running trial already holds it."""
+    keep = (
+        optuna.trial.TrialState.COMPLETE,
+        optuna.trial.TrialState.PRUNED,
+        optuna.trial.TrialState.WAITING,
+        optuna.trial.TrialState.RUNNING,
+    )
     if not any(t.user_attrs.get(COMMITTED_ATTRIBUTE) for t in study.get_trials(deepcopy=False) if t.state in keep):
         study.enqueue_trial(point, user_attrs={COMMITTED_ATTRIBUTE: True})
 
 
-def run_trials(args: argparse.Namespace, storage: str, count: int) -> None:
-    """``count`` more trials of the shared study, through rl_zoo3 in a child process."""
+def fail_running_trials(study: optuna.Study) -> list[int]:
+    """Mark the study's running trials failed (left by killed workers); their numbers."""
+    stale = [t.number for t in study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,))]
+    for number in stale:
+        study.tell(number, state=optuna.trial.TrialState.FAIL)
+    return stale
+
+
+def run_trials(args: argparse.Namespace, storage: str) -> None:
+    """Trials of the shared study until it holds ``--n-trials``, through rl_zoo3 in a child process."""
     command = [
         sys.executable, "-m", "rl_zoo3.train", "--algo", args.algo, "--env", ENV_ID,
         "--gym-packages", "underactuated2r", "--conf-file", str(ROOT / "baselines" / "hyperparams" / f"{args.algo}.yml"),
-        "-optimize", "--n-trials", str(count), "--n-jobs", "1", "--n-timesteps", str(int(args.n_timesteps)),
+        "-optimize", "--max-total-trials", str(args.n_trials), "--n-jobs", "1", "--n-timesteps", str(int(args.n_timesteps)),
         "--n-evaluations", str(args.n_evaluations), "--eval-episodes", str(args.eval_episodes), "--n-eval-envs", "1",
         "--sampler", "tpe", "--pruner", "median", "--n-startup-trials", str(args.n_startup_trials),
         "--storage", storage, "--study-name", args.study_name, "--seed", str(args.seed), "--device", "cpu",
@@ -224,6 +240,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--storage", default=None, help="SQLAlchemy URL (default: sqlite in --workdir)")
     parser.add_argument("--study-name", default=None, help="default: <algo>-underactuated2r")
     parser.add_argument("--results-dir", type=Path, default=RESULTS, help="where the report goes")
+    parser.add_argument("--fail-running", action="store_true", help="mark running trials failed first (killed workers)")
     args = parser.parse_args(argv)
     if not 0 <= args.seed < 10_000:
         parser.error(f"--seed must be in [0, 10000) (evaluation seeds start at 10000), got {args.seed}")
@@ -236,11 +253,13 @@ def main(argv: list[str] | None = None) -> None:
 
     point, changed = nearest_search_point(committed_hyperparameters(args.algo))
     study = optuna.create_study(storage=storage, study_name=args.study_name, direction="maximize", load_if_exists=True)
+    if args.fail_running:
+        for number in fail_running_trials(study):
+            print(f"trial {number} was running: marked failed")
     enqueue_committed_point(study, point)
     started = time.perf_counter()
-    missing = args.n_trials - len(finished(study))
-    if missing > 0:
-        run_trials(args, storage, missing)
+    if len(finished(study)) < args.n_trials:
+        run_trials(args, storage)
     study = optuna.load_study(study_name=args.study_name, storage=storage)
     trials = finished(study)
     rows = [trial_row(t) for t in trials]

@@ -78,3 +78,13 @@ def test_the_study_runs_its_trials_once_and_a_rerun_resumes_it(tuning_benchmark:
     for score in report["development_scores"].values():
         assert 0.0 <= score["success_rate_0.01rad"] <= 1.0
         assert score["final_error_median"] > 0.0
+
+
+def test_a_killed_workers_running_trial_is_failed_only_on_request(tuning_benchmark: ModuleType, tmp_path: Path) -> None:
+    study = optuna.create_study(storage=f"sqlite:///{tmp_path / 'study.db'}", study_name="s", direction="maximize")
+    study.tell(study.ask(), 1.0)
+    left_running = study.ask()  # a worker that died mid-trial
+    assert tuning_benchmark.fail_running_trials(study) == [left_running.number]
+    states = [t.state for t in study.get_trials()]
+    assert states == [optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.FAIL]
+    assert tuning_benchmark.fail_running_trials(study) == []
