@@ -5,7 +5,7 @@
 
 The search is ``python -m rl_zoo3.train -optimize`` on ``baselines/hyperparams/<algo>.yml``:
 rl_zoo3's SAC/TQC search space (discount, learning rate, batch size, update interval with
-one gradient step per env step of each arm, Polyak rate, network size), a TPE sampler
+one gradient step per step of the vector env, Polyak rate, network size), a TPE sampler
 and a median pruner. Keys the search space does not sample (``n_envs``, ``use_sde``,
 ``ent_coef``, ``buffer_size``, ``learning_starts``) keep the file's values. Each trial
 trains for ``--n-timesteps`` and is evaluated ``--n-evaluations`` times on
@@ -28,7 +28,7 @@ same command resumes it: only the missing trials run. Several processes or machi
 one study by running the command with one shared database URL; rl_zoo3 counts the trials
 running elsewhere, so the study ends at ``--n-trials`` in all. A trial whose process was
 killed stays "running" in the database and counts; ``--fail-running`` marks such trials
-failed first (only when no other worker is running), and their trials are run again.
+failed first (only when no other worker is running), and new trials take their place.
 
 Writes ``benchmarks/results/tuning_<algo>.md`` and ``tuning_<algo>.json``.
 """
