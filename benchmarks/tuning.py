@@ -187,7 +187,9 @@ def format_params(params: dict[str, Any]) -> str:
     return ", ".join(shown)
 
 
-def markdown(args: argparse.Namespace, rows: list[dict[str, Any]], changed: list[str], scores: dict[str, Any]) -> str:
+def markdown(
+    args: argparse.Namespace, rows: list[dict[str, Any]], failed: list[int], changed: list[str], scores: dict[str, Any]
+) -> str:
     lines = [
         f"# Hyperparameter search: `{args.algo}` on {ENV_ID}",
         "",
@@ -196,13 +198,21 @@ def markdown(args: argparse.Namespace, rows: list[dict[str, Any]], changed: list
         f"pruner, {args.n_evaluations} evaluations of {args.eval_episodes} deterministic episodes per trial, "
         f"environments seeded with {args.seed}. Objective: the mean return of the last evaluation (higher is better).",
         "",
+        "Finished trials first, best first, then the pruned ones (a pruned trial's value is its return when it "
+        "was stopped, at fewer env steps)."
+        + (
+            f" Failed and left out (a killed worker or an error): trial {', '.join(map(str, failed))}."
+            if failed
+            else ""
+        ),
+        "",
         "Trial marked * is the search-space point nearest the committed file"
         + (f" ({'; '.join(changed)})." if changed else "."),
         "",
         "| trial | state | objective | evaluations | wall (s) | parameters |",
         "|---:|---|---:|---|---:|---|",
     ]
-    for row in sorted(rows, key=lambda r: (math.isnan(r["objective"]), -np.nan_to_num(r["objective"], nan=0.0))):
+    for row in sorted(rows, key=lambda r: (r["state"] != "COMPLETE", -np.nan_to_num(r["objective"], nan=-np.inf))):
         marks = "*" if row["committed_file"] else ""
         evaluations = ", ".join(f"{v:.0f}" for v in row["intermediate"].values())
         lines.append(
@@ -263,6 +273,7 @@ def main(argv: list[str] | None = None) -> None:
     study = optuna.load_study(study_name=args.study_name, storage=storage)
     trials = finished(study)
     rows = [trial_row(t) for t in trials]
+    failed_numbers = [t.number for t in study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.FAIL,))]
 
     complete = [t for t in trials if t.state == optuna.trial.TrialState.COMPLETE]
     committed = [t for t in trials if t.user_attrs.get(COMMITTED_ATTRIBUTE)]
@@ -287,11 +298,13 @@ def main(argv: list[str] | None = None) -> None:
         "committed_point_changes": changed,
         "best_trial": best.number if best is not None else None,
         "trials": rows,
+        "failed_trials": failed_numbers,
         "development_suite": DEVELOPMENT_SUITE,
         "development_scores": scores,
         "this_call_wall_time_s": time.perf_counter() - started,
     }
-    md_path, _ = write_results(f"tuning_{args.algo}", markdown(args, rows, changed, scores), data, args.results_dir)
+    report = markdown(args, rows, failed_numbers, changed, scores)
+    md_path, _ = write_results(f"tuning_{args.algo}", report, data, args.results_dir)
     print(f"wrote {md_path}")
 
 
