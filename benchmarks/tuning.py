@@ -219,7 +219,12 @@ def markdown(
             f"| {row['number']}{marks} | {row['state'].lower()} | {row['objective']:.1f} | {evaluations} | "
             f"{row['wall_time_s']:.0f} | {format_params(row['params'])} |"
         )
+    steps = sum(len(row["intermediate"]) for row in rows) * args.n_timesteps / args.n_evaluations
+    wall = sum(np.nan_to_num(row["wall_time_s"]) for row in rows)
     lines += [
+        "",
+        f"The search trained {steps:,.0f} env steps in all (to each trial's last evaluation), in {wall / 60:.0f} min "
+        "of trial wall time.",
         "",
         f"## On the development suite, `random_suite({DEVELOPMENT_SUITE['n']}, seed={DEVELOPMENT_SUITE['seed']})`",
         "",
