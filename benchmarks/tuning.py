@@ -70,14 +70,14 @@ COMMITTED_ATTRIBUTE = "nearest_to_committed_file"
 def committed_hyperparameters(algo: str) -> dict[str, Any]:
     """The committed file's entry for the standard env."""
     path = ROOT / "baselines" / "hyperparams" / f"{algo}.yml"
-    return yaml.load(path.read_text(), Loader=yaml.UnsafeLoader)[ENV_ID]
+    return yaml.safe_load(path.read_text())[ENV_ID]
 
 
 def nearest_search_point(hyperparams: dict[str, Any]) -> tuple[dict[str, Any], list[str]]:
     """rl_zoo3's SAC/TQC search parameters closest to ``hyperparams``, and what they change.
 
     Raises:
-        ValueError: a committed value outside the search space's ranges.
+        ValueError: a committed network size or batch size the search space cannot express.
     """
     policy_kwargs = hyperparams.get("policy_kwargs", "dict()")
     if isinstance(policy_kwargs, str):
